@@ -1,0 +1,139 @@
+//! Offline evaluation of a compiled bank over batched signal buffers `[B, T, P]`.
+//!
+//! [`robustness`] is the full robustness signal `ρ(φ, x, t)` for every `t`; [`rolling`] is the
+//! rolling-window robustness of Sec. 4.6.1: at step `t`, each formula evaluated at the first
+//! sample of the trailing window `x[max(0, t-H) ..= t]`, the window's end treated as the end of
+//! the trace. Environments (and, for long single traces, blocks of time) run in parallel.
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::program::{Columns, Program, Semantics, Workspace};
+
+/// The shape of a batched signal buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Dims {
+    /// Environments.
+    pub envs: usize,
+    /// Time steps.
+    pub time: usize,
+    /// Predicate columns.
+    pub preds: usize,
+}
+
+/// Checks length and column count, and refuses NaN (naming env, time and predicate).
+pub fn validate(prog: &Program, x: &[f64], d: Dims) -> Result<()> {
+    if d.preds != prog.columns().len() {
+        return Err(Error::shape(
+            "margins",
+            &[d.envs, d.time, d.preds],
+            format!("{} predicate columns {:?}", prog.columns().len(), prog.columns()),
+        ));
+    }
+    if x.len() != d.envs * d.time * d.preds {
+        return Err(Error::shape("margins", &[x.len()], format!("{} values", d.envs * d.time * d.preds)));
+    }
+    if let Some(i) = x.iter().position(|v| v.is_nan()) {
+        let p = i % d.preds;
+        let t = (i / d.preds) % d.time.max(1);
+        let e = i / (d.preds * d.time.max(1));
+        return Err(Error::NanMargin {
+            env: e,
+            time: t,
+            predicate: prog.columns()[p].clone(),
+        });
+    }
+    Ok(())
+}
+
+fn transpose(x: &[f64], time: usize, preds: usize, out: &mut Vec<f64>) {
+    out.clear();
+    out.resize(time * preds, 0.0);
+    for (t, row) in x.chunks_exact(preds).enumerate() {
+        for (p, &v) in row.iter().enumerate() {
+            out[p * time + t] = v;
+        }
+    }
+}
+
+thread_local! {
+    static WS: std::cell::RefCell<(Workspace, Vec<f64>)> = std::cell::RefCell::new((Workspace::default(), Vec::new()));
+}
+
+/// Full robustness signal: `x` is `[B, T, P]` row-major; the result is `[B, T, F]`.
+pub fn robustness(prog: &Program, x: &[f64], d: Dims, sem: Semantics) -> Result<Vec<f64>> {
+    validate(prog, x, d)?;
+    let nf = prog.num_outputs();
+    let mut out = vec![0.0; d.envs * d.time * nf];
+    if d.time == 0 || nf == 0 {
+        return Ok(out);
+    }
+    let env_in = d.time * d.preds;
+    let job = |(xe, oe): (&[f64], &mut [f64])| {
+        WS.with(|cell| {
+            let (ws, cols) = &mut *cell.borrow_mut();
+            transpose(xe, d.time, d.preds, cols);
+            let view = Columns {
+                data: cols,
+                stride: d.time,
+                offset: 0,
+                len: d.time,
+            };
+            prog.eval(&view, d.time, sem, ws, |f, vals| {
+                for (t, &v) in vals.iter().enumerate() {
+                    oe[t * nf + f] = v;
+                }
+            });
+        });
+    };
+    crate::pool::pool()?.install(|| {
+        x.par_chunks(env_in.max(1))
+            .zip(out.par_chunks_mut((d.time * nf).max(1)))
+            .for_each(job);
+    });
+    Ok(out)
+}
+
+const TIME_BLOCK: usize = 512;
+
+/// Rolling-window robustness with local horizon `window` (`H`): `[B, T, P]` → `[B, T, F]`.
+pub fn rolling(prog: &Program, x: &[f64], d: Dims, window: usize, sem: Semantics) -> Result<Vec<f64>> {
+    validate(prog, x, d)?;
+    let nf = prog.num_outputs();
+    let mut out = vec![0.0; d.envs * d.time * nf];
+    if d.time == 0 || nf == 0 {
+        return Ok(out);
+    }
+    let env_in = d.time * d.preds;
+    crate::pool::pool()?.install(|| {
+        out.par_chunks_mut(d.time * nf)
+            .enumerate()
+            .flat_map(|(e, oe)| {
+                oe.par_chunks_mut(TIME_BLOCK * nf)
+                    .enumerate()
+                    .map(move |(blk, ob)| (e, blk, ob))
+            })
+            .for_each(|(e, blk, oblock)| {
+                let t0 = blk * TIME_BLOCK;
+                let s0 = t0.saturating_sub(window);
+                let t1 = (t0 + TIME_BLOCK).min(d.time);
+                let rows = &x[e * env_in + s0 * d.preds..e * env_in + t1 * d.preds];
+                WS.with(|cell| {
+                    let (ws, cols) = &mut *cell.borrow_mut();
+                    transpose(rows, t1 - s0, d.preds, cols);
+                    for (dt, orow) in oblock.chunks_mut(nf).enumerate() {
+                        let t = t0 + dt;
+                        let s = t.saturating_sub(window);
+                        let view = Columns {
+                            data: cols,
+                            stride: t1 - s0,
+                            offset: s - s0,
+                            len: t - s + 1,
+                        };
+                        prog.eval(&view, 1, sem, ws, |f, vals| orow[f] = vals[0]);
+                    }
+                });
+            });
+    });
+    Ok(out)
+}

@@ -1,0 +1,287 @@
+//! Formulas compiled once into a flat program, and its evaluation over a block of samples.
+//!
+//! A bank of formulas becomes one list of instructions in post-order with shared
+//! subformulas merged (hash-consing), so a subformula that several formulas of the bank contain
+//! is computed once. Evaluation runs the list front to back over contiguous per-node buffers;
+//! temporal operators use the sliding reductions of [`crate::window`]. Each node is computed
+//! only over the positions its parents read (`need`), so evaluating a trailing window at its
+//! first sample (the rolling-window reward, Sec. 4.6.1) touches no more than it must.
+
+use std::collections::HashMap;
+
+use crate::error::{Error, Result};
+use crate::formula::{Formula, Node, TemporalOp};
+use crate::smooth::SoftMax;
+use crate::window::{sliding, Max, Min, Scratch, SoftMaxReduction, SoftMinReduction};
+
+/// Which quantitative semantics to evaluate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Semantics {
+    /// Classical min/max robustness.
+    Hard,
+    /// The paper's sign-preserving Boltzmann reductions (Sec. 4.5) for every min/max: `beta_bool`
+    /// for AND/OR/->, `beta_temporal` for F/G.
+    Smooth {
+        /// Sharpness of Boolean reductions.
+        beta_bool: f64,
+        /// Sharpness of temporal reductions.
+        beta_temporal: f64,
+    },
+}
+
+impl Semantics {
+    /// Smooth semantics with validated sharpness values (finite and > 0).
+    pub fn smooth(beta_bool: f64, beta_temporal: f64) -> Result<Self> {
+        for (what, b) in [("beta_bool", beta_bool), ("beta_temporal", beta_temporal)] {
+            if !(b.is_finite() && b > 0.0) {
+                return Err(Error::invalid(what, "a finite number > 0", b));
+            }
+        }
+        Ok(Semantics::Smooth {
+            beta_bool,
+            beta_temporal,
+        })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum Instr {
+    Atom(usize),
+    Not(usize),
+    And(Vec<usize>),
+    Or(Vec<usize>),
+    Implies(usize, usize),
+    Temporal { op: TemporalOp, a: usize, b: usize, child: usize },
+}
+
+/// A compiled bank: instructions in post-order and one root per formula.
+#[derive(Debug, Clone)]
+pub struct Program {
+    instrs: Vec<Instr>,
+    roots: Vec<usize>,
+    columns: Vec<String>,
+}
+
+/// A view of `P` signal columns of equal length, laid out as blocks of `stride` samples:
+/// column `p` is `data[p*stride + offset ..][..len]`.
+#[derive(Debug, Clone, Copy)]
+pub struct Columns<'a> {
+    /// The backing samples.
+    pub data: &'a [f64],
+    /// Distance between the starts of consecutive columns.
+    pub stride: usize,
+    /// Start of the block inside each column.
+    pub offset: usize,
+    /// Samples per column.
+    pub len: usize,
+}
+
+impl<'a> Columns<'a> {
+    #[inline]
+    fn col(&self, p: usize) -> &'a [f64] {
+        let start = p * self.stride + self.offset;
+        &self.data[start..start + self.len]
+    }
+}
+
+fn to_usize(v: u64) -> usize {
+    usize::try_from(v).unwrap_or(usize::MAX)
+}
+
+impl Program {
+    /// Compiles formulas against the column order `columns`; every formula must be fully bound
+    /// and use only predicates among the columns.
+    pub fn compile(formulas: &[Formula], columns: &[String]) -> Result<Self> {
+        let mut index = HashMap::new();
+        for (i, c) in columns.iter().enumerate() {
+            if index.insert(c.clone(), i).is_some() {
+                return Err(Error::DuplicatePredicate { predicate: c.clone() });
+            }
+        }
+        let mut prog = Program {
+            instrs: Vec::new(),
+            roots: Vec::new(),
+            columns: columns.to_vec(),
+        };
+        let mut memo = HashMap::new();
+        for f in formulas {
+            f.require_bound()?;
+            let root = prog.emit(f.root(), &index, &mut memo)?;
+            prog.roots.push(root);
+        }
+        Ok(prog)
+    }
+
+    fn emit(&mut self, node: &Node, index: &HashMap<String, usize>, memo: &mut HashMap<Instr, usize>) -> Result<usize> {
+        let instr = match node {
+            Node::Pred { name, args } => {
+                let text = Node::atom_text(name, args);
+                let col = *index.get(&text).ok_or_else(|| Error::UnknownPredicate {
+                    predicate: text.clone(),
+                    columns: self.columns.clone(),
+                })?;
+                Instr::Atom(col)
+            }
+            Node::Not(c) => Instr::Not(self.emit(c, index, memo)?),
+            Node::And(cs) => Instr::And(cs.iter().map(|c| self.emit(c, index, memo)).collect::<Result<_>>()?),
+            Node::Or(cs) => Instr::Or(cs.iter().map(|c| self.emit(c, index, memo)).collect::<Result<_>>()?),
+            Node::Implies(l, r) => Instr::Implies(self.emit(l, index, memo)?, self.emit(r, index, memo)?),
+            Node::Temporal { op, lo, hi, child } => {
+                let a = lo.value().ok_or_else(|| node.unbound(lo))?;
+                let b = hi.value().ok_or_else(|| node.unbound(hi))?;
+                Instr::Temporal {
+                    op: *op,
+                    a: to_usize(a),
+                    b: to_usize(b),
+                    child: self.emit(child, index, memo)?,
+                }
+            }
+        };
+        if let Some(&i) = memo.get(&instr) {
+            return Ok(i);
+        }
+        self.instrs.push(instr.clone());
+        let i = self.instrs.len() - 1;
+        memo.insert(instr, i);
+        Ok(i)
+    }
+
+    /// Number of formulas (outputs).
+    pub fn num_outputs(&self) -> usize {
+        self.roots.len()
+    }
+
+    /// The column order the program reads.
+    pub fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    /// Evaluates every formula at positions `0..root_need` of the block `cols` (treated as a
+    /// whole trace: windows are clipped at its end) and calls `emit(formula, values)`.
+    pub fn eval(&self, cols: &Columns<'_>, root_need: usize, sem: Semantics, ws: &mut Workspace, mut emit: impl FnMut(usize, &[f64])) {
+        let len = cols.len;
+        let root_need = root_need.min(len);
+        let n = self.instrs.len();
+        ws.need.clear();
+        ws.need.resize(n, 0);
+        for &r in &self.roots {
+            ws.need[r] = root_need;
+        }
+        for i in (0..n).rev() {
+            let need = ws.need[i];
+            let mut raise = |c: usize, v: usize| {
+                if ws.need[c] < v {
+                    ws.need[c] = v;
+                }
+            };
+            match &self.instrs[i] {
+                Instr::Atom(_) => {}
+                Instr::Not(c) => raise(*c, need),
+                Instr::And(cs) | Instr::Or(cs) => cs.iter().for_each(|&c| raise(c, need)),
+                Instr::Implies(l, r) => {
+                    raise(*l, need);
+                    raise(*r, need);
+                }
+                Instr::Temporal { b, child, .. } => raise(*child, need.saturating_add(*b).min(len)),
+            }
+        }
+        if ws.bufs.len() < n {
+            ws.bufs.resize_with(n, Vec::new);
+        }
+        for i in 0..n {
+            let mut out = std::mem::take(&mut ws.bufs[i]);
+            out.clear();
+            out.resize(ws.need[i], 0.0);
+            self.run(i, cols, sem, ws, &mut out);
+            ws.bufs[i] = out;
+        }
+        for (f, &r) in self.roots.iter().enumerate() {
+            let vals = match self.instrs[r] {
+                Instr::Atom(p) => &cols.col(p)[..root_need],
+                _ => &ws.bufs[r][..root_need],
+            };
+            emit(f, vals);
+        }
+    }
+
+    fn operand<'s>(&self, i: usize, cols: &Columns<'s>, bufs: &'s [Vec<f64>]) -> &'s [f64] {
+        match self.instrs[i] {
+            Instr::Atom(p) => cols.col(p),
+            _ => &bufs[i],
+        }
+    }
+
+    fn run(&self, i: usize, cols: &Columns<'_>, sem: Semantics, ws: &mut Workspace, out: &mut [f64]) {
+        let n = out.len();
+        match (&self.instrs[i], sem) {
+            (Instr::Atom(_), _) => {}
+            (Instr::Not(c), _) => {
+                let x = self.operand(*c, cols, &ws.bufs);
+                for (o, v) in out.iter_mut().zip(x) {
+                    *o = -v;
+                }
+            }
+            (Instr::And(cs), Semantics::Hard) | (Instr::Or(cs), Semantics::Hard) => {
+                let is_and = matches!(self.instrs[i], Instr::And(_));
+                out.copy_from_slice(&self.operand(cs[0], cols, &ws.bufs)[..n]);
+                for &c in &cs[1..] {
+                    let x = self.operand(c, cols, &ws.bufs);
+                    for (o, &v) in out.iter_mut().zip(x) {
+                        *o = if is_and { o.min(v) } else { o.max(v) };
+                    }
+                }
+            }
+            (Instr::And(cs), Semantics::Smooth { beta_bool, .. }) => {
+                for (u, o) in out.iter_mut().enumerate() {
+                    let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
+                        acc.merge(SoftMax::single(-self.operand(c, cols, &ws.bufs)[u]), beta_bool)
+                    });
+                    *o = -s.value();
+                }
+            }
+            (Instr::Or(cs), Semantics::Smooth { beta_bool, .. }) => {
+                for (u, o) in out.iter_mut().enumerate() {
+                    let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
+                        acc.merge(SoftMax::single(self.operand(c, cols, &ws.bufs)[u]), beta_bool)
+                    });
+                    *o = s.value();
+                }
+            }
+            (Instr::Implies(l, r), sem) => {
+                let (x, y) = (self.operand(*l, cols, &ws.bufs), self.operand(*r, cols, &ws.bufs));
+                for (u, o) in out.iter_mut().enumerate() {
+                    *o = match sem {
+                        Semantics::Hard => (-x[u]).max(y[u]),
+                        Semantics::Smooth { beta_bool, .. } => SoftMax::single(-x[u])
+                            .merge(SoftMax::single(y[u]), beta_bool)
+                            .value(),
+                    };
+                }
+            }
+            (Instr::Temporal { op, a, b, child }, sem) => {
+                let c = self.operand(*child, cols, &ws.bufs);
+                let c = &c[..ws.need[*child].min(c.len())];
+                let (hard, soft) = (&mut ws.hard, &mut ws.soft);
+                match (op, sem) {
+                    (TemporalOp::Eventually, Semantics::Hard) => sliding(&Max, c, *a, *b, out, hard),
+                    (TemporalOp::Always, Semantics::Hard) => sliding(&Min, c, *a, *b, out, hard),
+                    (TemporalOp::Eventually, Semantics::Smooth { beta_temporal, .. }) => {
+                        sliding(&SoftMaxReduction(beta_temporal), c, *a, *b, out, soft);
+                    }
+                    (TemporalOp::Always, Semantics::Smooth { beta_temporal, .. }) => {
+                        sliding(&SoftMinReduction(beta_temporal), c, *a, *b, out, soft);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Per-thread buffers reused across evaluations.
+#[derive(Default)]
+pub struct Workspace {
+    need: Vec<usize>,
+    bufs: Vec<Vec<f64>>,
+    hard: Scratch<f64>,
+    soft: Scratch<SoftMax>,
+}
