@@ -47,7 +47,6 @@ pub fn validate(prog: &Program, x: &[f64], d: Dims) -> Result<()> {
 }
 
 fn transpose(x: &[f64], time: usize, preds: usize, out: &mut Vec<f64>) {
-    out.clear();
     out.resize(time * preds, 0.0);
     for (t, row) in x.chunks_exact(preds).enumerate() {
         for (p, &v) in row.iter().enumerate() {
@@ -61,11 +60,33 @@ thread_local! {
 }
 
 /// Full robustness signal: `x` is `[B, T, P]` row-major; the result is `[B, T, F]`.
+///
+/// Environments run in parallel; a single long trace instead splits each window pass into
+/// blocks on the pool.
 pub fn robustness(prog: &Program, x: &[f64], d: Dims, sem: Semantics) -> Result<Vec<f64>> {
     validate(prog, x, d)?;
     let nf = prog.num_outputs();
     let mut out = vec![0.0; d.envs * d.time * nf];
     if d.time == 0 || nf == 0 {
+        return Ok(out);
+    }
+    if d.envs == 1 && d.time >= PARALLEL_TIME {
+        let mut ws = Workspace::parallel();
+        let mut cols = Vec::new();
+        transpose(x, d.time, d.preds, &mut cols);
+        let view = Columns {
+            data: &cols,
+            stride: d.time,
+            offset: 0,
+            len: d.time,
+        };
+        crate::pool::pool()?.install(|| {
+            prog.eval(&view, d.time, sem, &mut ws, |f, vals| {
+                for (t, &v) in vals.iter().enumerate() {
+                    out[t * nf + f] = v;
+                }
+            });
+        });
         return Ok(out);
     }
     let env_in = d.time * d.preds;
@@ -95,6 +116,9 @@ pub fn robustness(prog: &Program, x: &[f64], d: Dims, sem: Semantics) -> Result<
 }
 
 const TIME_BLOCK: usize = 512;
+
+/// A single trace at least this long splits its window passes over the pool.
+const PARALLEL_TIME: usize = 1 << 14;
 
 /// Rolling-window robustness with local horizon `window` (`H`): `[B, T, P]` → `[B, T, F]`.
 pub fn rolling(prog: &Program, x: &[f64], d: Dims, window: usize, sem: Semantics) -> Result<Vec<f64>> {

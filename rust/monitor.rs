@@ -40,8 +40,12 @@ impl RollingMonitor {
             .checked_mul(prog.columns().len())
             .and_then(|v| v.checked_mul(2 * cap))
             .ok_or_else(|| Error::invalid("window", "small enough to allocate", window))?;
+        let mut buf = Vec::new();
+        buf.try_reserve_exact(size)
+            .map_err(|_| Error::invalid("num_envs × predicates × (window + 1)", "small enough to allocate", size))?;
+        buf.resize(size, 0.0);
         Ok(RollingMonitor {
-            buf: vec![0.0; size],
+            buf,
             head: vec![0; envs],
             count: vec![0; envs],
             prog,

@@ -41,6 +41,17 @@ fn not_backbone(reason: &str, node: &Node) -> Error {
     }
 }
 
+/// A state condition: a Boolean combination of atoms, with no temporal operator.
+fn is_state(node: &Node) -> bool {
+    match node {
+        Node::Pred { .. } => true,
+        Node::Not(c) => is_state(c),
+        Node::And(cs) | Node::Or(cs) => cs.iter().all(is_state),
+        Node::Implies(l, r) => is_state(l) && is_state(r),
+        Node::Temporal { .. } => false,
+    }
+}
+
 fn bounds(node: &Node) -> Result<(usize, usize)> {
     if let Node::Temporal { lo, hi, .. } = node {
         let a = lo.value().ok_or_else(|| node.unbound(lo))?;
@@ -70,7 +81,7 @@ impl Backbone {
         let mut stages = Vec::new();
         let compile = |n: &Node| Program::compile(&[Formula::new(n.clone())?], columns);
         loop {
-            if body.span()? == 0 {
+            if is_state(body) {
                 stages.push(Stage {
                     cond: compile(body)?,
                     lo,
@@ -89,7 +100,7 @@ impl Backbone {
                 if ga != 0 {
                     return Err(not_backbone("a terminal persistence stage must be G_[0,g]", body));
                 }
-                if cond.span()? != 0 {
+                if !is_state(cond) {
                     return Err(not_backbone("a persistence stage's operand must be a state condition", body));
                 }
                 stages.push(Stage {
@@ -103,7 +114,7 @@ impl Backbone {
             let Node::And(items) = body else {
                 return Err(not_backbone("expected 'condition AND F_[a,b](next stage)'", body));
             };
-            let (now, later): (Vec<&Node>, Vec<&Node>) = items.iter().partition(|n| matches!(n.span(), Ok(0)));
+            let (now, later): (Vec<&Node>, Vec<&Node>) = items.iter().partition(|n| is_state(n));
             let [next] = later.as_slice() else {
                 return Err(not_backbone("a stage needs exactly one F_[a,b](next stage) operand", body));
             };
@@ -181,10 +192,11 @@ impl PrefixMonitor {
             witnesses: vec![VecDeque::new(); k],
             ..EnvState::default()
         };
-        Ok(PrefixMonitor {
-            backbone,
-            envs: vec![proto; num_envs],
-        })
+        let mut envs = Vec::new();
+        envs.try_reserve_exact(num_envs)
+            .map_err(|_| Error::invalid("num_envs", "small enough to allocate", num_envs))?;
+        envs.resize(num_envs, proto);
+        Ok(PrefixMonitor { backbone, envs })
     }
 
     /// Number of stages `K`.

@@ -11,8 +11,8 @@ use std::collections::HashMap;
 
 use crate::error::{Error, Result};
 use crate::formula::{Formula, Node, TemporalOp};
-use crate::smooth::SoftMax;
-use crate::window::{sliding, Max, Min, Scratch, SoftMaxReduction, SoftMinReduction};
+use crate::smooth::{smax2, SoftMax};
+use crate::window::{sliding, sliding_soft, Max, Min, Scratch, SoftScratch};
 
 /// Which quantitative semantics to evaluate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -190,7 +190,6 @@ impl Program {
         }
         for i in 0..n {
             let mut out = std::mem::take(&mut ws.bufs[i]);
-            out.clear();
             out.resize(ws.need[i], 0.0);
             self.run(i, cols, sem, ws, &mut out);
             ws.bufs[i] = out;
@@ -232,19 +231,33 @@ impl Program {
                 }
             }
             (Instr::And(cs), Semantics::Smooth { beta_bool, .. }) => {
-                for (u, o) in out.iter_mut().enumerate() {
-                    let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
-                        acc.merge(SoftMax::single(-self.operand(c, cols, &ws.bufs)[u]), beta_bool)
-                    });
-                    *o = -s.value();
+                if let [l, r] = cs.as_slice() {
+                    let (x, y) = (self.operand(*l, cols, &ws.bufs), self.operand(*r, cols, &ws.bufs));
+                    for ((o, &p), &q) in out.iter_mut().zip(x).zip(y) {
+                        *o = -smax2(-p, -q, beta_bool);
+                    }
+                } else {
+                    for (u, o) in out.iter_mut().enumerate() {
+                        let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
+                            acc.merge(SoftMax::single(-self.operand(c, cols, &ws.bufs)[u]), beta_bool)
+                        });
+                        *o = -s.value();
+                    }
                 }
             }
             (Instr::Or(cs), Semantics::Smooth { beta_bool, .. }) => {
-                for (u, o) in out.iter_mut().enumerate() {
-                    let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
-                        acc.merge(SoftMax::single(self.operand(c, cols, &ws.bufs)[u]), beta_bool)
-                    });
-                    *o = s.value();
+                if let [l, r] = cs.as_slice() {
+                    let (x, y) = (self.operand(*l, cols, &ws.bufs), self.operand(*r, cols, &ws.bufs));
+                    for ((o, &p), &q) in out.iter_mut().zip(x).zip(y) {
+                        *o = smax2(p, q, beta_bool);
+                    }
+                } else {
+                    for (u, o) in out.iter_mut().enumerate() {
+                        let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
+                            acc.merge(SoftMax::single(self.operand(c, cols, &ws.bufs)[u]), beta_bool)
+                        });
+                        *o = s.value();
+                    }
                 }
             }
             (Instr::Implies(l, r), sem) => {
@@ -252,9 +265,7 @@ impl Program {
                 for (u, o) in out.iter_mut().enumerate() {
                     *o = match sem {
                         Semantics::Hard => (-x[u]).max(y[u]),
-                        Semantics::Smooth { beta_bool, .. } => SoftMax::single(-x[u])
-                            .merge(SoftMax::single(y[u]), beta_bool)
-                            .value(),
+                        Semantics::Smooth { beta_bool, .. } => smax2(-x[u], y[u], beta_bool),
                     };
                 }
             }
@@ -266,10 +277,10 @@ impl Program {
                     (TemporalOp::Eventually, Semantics::Hard) => sliding(&Max, c, *a, *b, out, hard),
                     (TemporalOp::Always, Semantics::Hard) => sliding(&Min, c, *a, *b, out, hard),
                     (TemporalOp::Eventually, Semantics::Smooth { beta_temporal, .. }) => {
-                        sliding(&SoftMaxReduction(beta_temporal), c, *a, *b, out, soft);
+                        sliding_soft(beta_temporal, false, c, *a, *b, out, soft);
                     }
                     (TemporalOp::Always, Semantics::Smooth { beta_temporal, .. }) => {
-                        sliding(&SoftMinReduction(beta_temporal), c, *a, *b, out, soft);
+                        sliding_soft(beta_temporal, true, c, *a, *b, out, soft);
                     }
                 }
             }
@@ -277,11 +288,23 @@ impl Program {
     }
 }
 
-/// Per-thread buffers reused across evaluations.
+/// Buffers reused across evaluations (one per thread, or one per parallel call).
 #[derive(Default)]
 pub struct Workspace {
     need: Vec<usize>,
     bufs: Vec<Vec<f64>>,
     hard: Scratch<f64>,
-    soft: Scratch<SoftMax>,
+    soft: SoftScratch,
+}
+
+impl Workspace {
+    /// A workspace whose long window passes run on the current rayon pool. Use it only where
+    /// no thread-local workspace is borrowed across the call.
+    pub fn parallel() -> Self {
+        Workspace {
+            hard: Scratch::parallel(),
+            soft: SoftScratch::parallel(),
+            ..Workspace::default()
+        }
+    }
 }

@@ -47,7 +47,8 @@ impl<T> IntoPyResult<T> for crate::error::Result<T> {
     }
 }
 
-/// A float array read as float64: borrowed when already contiguous float64, else copied.
+/// A float array read as float64: borrowed when already C-contiguous float64, else copied in
+/// logical (row-major) order.
 struct Floats<'py> {
     borrowed: Option<PyReadonlyArrayDyn<'py, f64>>,
     owned: Vec<f64>,
@@ -67,7 +68,7 @@ fn floats<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Floats<'py>> {
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
         let r = a.try_readonly().map_err(|e| PyValueError::new_err(format!("{what}: {e}")))?;
         let shape = r.shape().to_vec();
-        if r.as_slice().is_ok() {
+        if r.is_c_contiguous() && r.as_slice().is_ok() {
             return Ok(Floats {
                 borrowed: Some(r),
                 owned: Vec::new(),
@@ -620,14 +621,14 @@ fn reduce(
 
 /// Sign-preserving soft minimum along `axis` (paper Sec. 4.5).
 #[pyfunction]
-#[pyo3(signature = (z, beta, axis=-1))]
+#[pyo3(signature = (z, beta, axis=-1), text_signature = "(z, beta, axis=-1)")]
 fn smin_sp(py: Python<'_>, z: &Bound<'_, PyAny>, beta: f64, axis: i64) -> PyResult<Py<PyAny>> {
     reduce(py, z, beta, axis, smooth::smin_sp)
 }
 
 /// Sign-preserving soft maximum along `axis` (paper Sec. 4.5).
 #[pyfunction]
-#[pyo3(signature = (z, beta, axis=-1))]
+#[pyo3(signature = (z, beta, axis=-1), text_signature = "(z, beta, axis=-1)")]
 fn smax_sp(py: Python<'_>, z: &Bound<'_, PyAny>, beta: f64, axis: i64) -> PyResult<Py<PyAny>> {
     reduce(py, z, beta, axis, smooth::smax_sp)
 }

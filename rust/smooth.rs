@@ -100,10 +100,13 @@ impl SoftMax {
     /// The union of two multisets.
     #[inline]
     pub fn merge(self, other: SoftMax, beta: f64) -> SoftMax {
-        SoftMax {
-            all: self.all.merge(other.all, beta),
-            pos: self.pos.merge(other.pos, beta),
-        }
+        let all = self.all.merge(other.all, beta);
+        let pos = if self.pos == self.all && other.pos == other.all {
+            all
+        } else {
+            self.pos.merge(other.pos, beta)
+        };
+        SoftMax { all, pos }
     }
 
     /// `smax_sp_β` of the multiset (`-inf` when empty). The sign is exactly that of the maximum.
@@ -127,6 +130,28 @@ impl SoftMax {
         } else {
             0.0
         }
+    }
+}
+
+/// `smax_sp_β(a, b)` of two values, without the general fold.
+#[inline]
+pub fn smax2(a: f64, b: f64, beta: f64) -> f64 {
+    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+    if hi == 0.0 || (hi > 0.0 && lo <= 0.0) || hi == f64::INFINITY || lo == f64::NEG_INFINITY {
+        return hi;
+    }
+    let w = (beta * (lo - hi)).exp();
+    let v = (hi + lo * w) / (1.0 + w);
+    if hi > 0.0 {
+        if v > 0.0 {
+            v
+        } else {
+            f64::from_bits(1)
+        }
+    } else if v < 0.0 {
+        v
+    } else {
+        -f64::from_bits(1)
     }
 }
 
@@ -164,6 +189,19 @@ mod tests {
         let neg: Vec<f64> = vec![0.2];
         assert!((smin_sp(&z, 2.0) - (-bmax(&neg, 2.0))).abs() < 1e-12);
         assert!((smin_sp(&[0.3, 0.1], 2.0) - (-bmax(&[-0.3, -0.1], 2.0))).abs() < 1e-12);
+    }
+
+    #[test]
+    fn pair_matches_fold() {
+        let vals = [0.0, 1.0, -1.0, 0.3, -0.2, 1e6, -1e6, 1e-320, f64::INFINITY, f64::NEG_INFINITY];
+        for &a in &vals {
+            for &b in &vals {
+                for beta in [0.5, 10.0, 100.0] {
+                    let (x, y) = (smax2(a, b, beta), smax_sp(&[a, b], beta));
+                    assert!(x == y || (x - y).abs() <= 1e-12 * (1.0 + y.abs()), "{a} {b} {beta}: {x} vs {y}");
+                }
+            }
+        }
     }
 
     #[test]

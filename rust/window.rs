@@ -7,7 +7,10 @@
 //! associativity (no inverse, no idempotence), so the same code serves the hard `max`/`min`
 //! and the Boltzmann sums of [`crate::smooth`].
 
+use rayon::prelude::*;
+
 use crate::smooth::SoftMax;
+
 
 /// An associative reduction with an identity element.
 pub trait Reduction {
@@ -120,10 +123,14 @@ impl Reduction for SoftMinReduction {
     }
 }
 
-/// Reusable buffers for [`sliding`].
+/// Below this many samples a window pass runs on one thread even when parallelism is allowed.
+const PARALLEL_MIN: usize = 1 << 15;
+
+/// Reusable buffers for [`sliding`]; `parallel` lets long passes use the thread pool.
 pub struct Scratch<S> {
     prefix: Vec<S>,
     suffix: Vec<S>,
+    parallel: bool,
 }
 
 impl<S> Default for Scratch<S> {
@@ -131,14 +138,52 @@ impl<S> Default for Scratch<S> {
         Scratch {
             prefix: Vec::new(),
             suffix: Vec::new(),
+            parallel: false,
         }
+    }
+}
+
+impl<S> Scratch<S> {
+    /// Buffers whose long passes split their blocks over the current rayon pool.
+    pub fn parallel() -> Self {
+        Scratch {
+            parallel: true,
+            ..Scratch::default()
+        }
+    }
+}
+
+/// Runs `job` over the zipped chunks, on the pool when `par` is set.
+fn for_blocks<A: Send, B: Send>(par: bool, a: &mut [A], b: &mut [B], w: usize, job: impl Fn(usize, &mut [A], &mut [B]) + Sync) {
+    if par {
+        a.par_chunks_mut(w)
+            .zip(b.par_chunks_mut(w))
+            .enumerate()
+            .for_each(|(k, (x, y))| job(k, x, y));
+    } else {
+        a.chunks_mut(w)
+            .zip(b.chunks_mut(w))
+            .enumerate()
+            .for_each(|(k, (x, y))| job(k, x, y));
+    }
+}
+
+/// Runs `job` over the chunks of `out`, on the pool when `par` is set.
+fn for_outputs<T: Send>(par: bool, out: &mut [T], w: usize, job: impl Fn(usize, &mut [T]) + Sync) {
+    if par {
+        out.par_chunks_mut(w).enumerate().for_each(|(k, ob)| job(k, ob));
+    } else {
+        out.chunks_mut(w).enumerate().for_each(|(k, ob)| job(k, ob));
     }
 }
 
 /// Writes `out[u] = finish(⊕ c[u+a ..= min(u+b, c.len()-1)])` for `u in 0..out.len()`.
 ///
 /// Requires `a <= b`. Positions past the end of `c` are clipped away (finite-trace semantics).
-pub fn sliding<R: Reduction>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f64], scratch: &mut Scratch<R::State>) {
+pub fn sliding<R: Reduction + Sync>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f64], scratch: &mut Scratch<R::State>)
+where
+    R::State: Send + Sync,
+{
     let n = out.len();
     let len = c.len();
     if a >= len || n == 0 {
@@ -149,9 +194,10 @@ pub fn sliding<R: Reduction>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f6
     let w = b.saturating_sub(a).saturating_add(1).min(len);
     let tail = &c[a..];
     let y = |j: usize| -> R::State {
-        match tail.get(j) {
-            Some(&v) => r.lift(v),
-            None => r.identity(),
+        if j < tail.len() {
+            r.lift(tail[j])
+        } else {
+            r.identity()
         }
     };
     if w == 1 {
@@ -161,35 +207,206 @@ pub fn sliding<R: Reduction>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f6
         return;
     }
     let m = n + w - 1;
-    let Scratch { prefix, suffix } = scratch;
-    prefix.clear();
+    let par = scratch.parallel && m >= PARALLEL_MIN;
+    let Scratch { prefix, suffix, .. } = scratch;
     prefix.resize(m, r.identity());
-    suffix.clear();
     suffix.resize(m, r.identity());
-    for j in 0..m {
-        let v = y(j);
-        prefix[j] = if j % w == 0 { v } else { r.combine(prefix[j - 1], v) };
-    }
-    let mut block_end = m;
-    while block_end > 0 {
-        let block_start = (block_end - 1) / w * w;
-        let mut acc = y(block_end - 1);
-        suffix[block_end - 1] = acc;
-        for j in (block_start..block_end - 1).rev() {
-            acc = r.combine(y(j), acc);
-            suffix[j] = acc;
+    for_blocks(par, prefix, suffix, w, |k, pre, suf| {
+        let bs = k * w;
+        let mut acc = y(bs);
+        pre[0] = acc;
+        for j in 1..pre.len() {
+            acc = r.combine(acc, y(bs + j));
+            pre[j] = acc;
         }
-        block_end = block_start;
-    }
-    for (u, o) in out.iter_mut().enumerate() {
-        let s = if u % w == 0 {
-            suffix[u]
-        } else {
-            r.combine(suffix[u], prefix[u + w - 1])
-        };
-        *o = r.finish(s);
+        let last = suf.len() - 1;
+        let mut acc = y(bs + last);
+        suf[last] = acc;
+        for j in (0..last).rev() {
+            acc = r.combine(y(bs + j), acc);
+            suf[j] = acc;
+        }
+    });
+    let (prefix, suffix) = (&*prefix, &*suffix);
+    for_outputs(par, out, w, |k, ob| {
+        let base = k * w;
+        ob[0] = r.finish(suffix[base]);
+        for (i, o) in ob.iter_mut().enumerate().skip(1) {
+            let u = base + i;
+            *o = r.finish(r.combine(suffix[u], prefix[u + w - 1]));
+        }
+    });
+}
+
+/// Reusable buffers for [`sliding_soft`]; `parallel` lets long passes use the thread pool.
+#[derive(Default)]
+pub struct SoftScratch {
+    hard: Scratch<f64>,
+    y: Vec<f64>,
+    top: Vec<f64>,
+    refs: Vec<f64>,
+    weights: Vec<[f64; 4]>,
+    prefix: Vec<[f64; 4]>,
+    suffix: Vec<[f64; 4]>,
+    parallel: bool,
+}
+
+impl SoftScratch {
+    /// Buffers whose long passes split their blocks over the current rayon pool.
+    pub fn parallel() -> Self {
+        SoftScratch {
+            hard: Scratch::parallel(),
+            parallel: true,
+            ..SoftScratch::default()
+        }
     }
 }
+
+/// Above this `β·(reference − window max)` the block-referenced sums could lose the window's
+/// largest weight to underflow; such windows are recomputed exactly.
+const MAX_SHIFT: f64 = 300.0;
+
+#[inline]
+fn weight(beta: f64, v: f64, r: f64) -> [f64; 4] {
+    if v == f64::NEG_INFINITY || v == f64::INFINITY || r == f64::NEG_INFINITY {
+        return [0.0; 4];
+    }
+    let e = (beta * (v - r)).exp();
+    if e == 0.0 {
+        [0.0; 4]
+    } else if v > 0.0 {
+        [e, e * v, e, e * v]
+    } else {
+        [e, e * v, 0.0, 0.0]
+    }
+}
+
+#[inline]
+fn add4(x: [f64; 4], y: [f64; 4]) -> [f64; 4] {
+    [x[0] + y[0], x[1] + y[1], x[2] + y[2], x[3] + y[3]]
+}
+
+/// The smooth temporal reduction over every window: `smax_sp_β` of
+/// `c[u+a ..= min(u+b, c.len()-1)]` (`negate = false`, `F`), or `smin_sp_β` of it
+/// (`negate = true`, `G`, computed as `-smax_sp_β(-·)`).
+///
+/// The result equals [`sliding`] with [`SoftMaxReduction`]/[`SoftMinReduction`] up to rounding,
+/// at one exponential per sample instead of several: each block of the window's length takes
+/// its maximum as a fixed reference, so the block-wise prefix and suffix sums need no rescaling,
+/// and a window joins one suffix and one prefix with a scale computed once per pair of blocks.
+/// The hard window maximum (itself a [`sliding`] of [`Max`]) selects the positive or the full
+/// set (Sec. 4.5). A window whose maximum lies more than `MAX_SHIFT / β` under its reference is
+/// recomputed exactly.
+pub fn sliding_soft(beta: f64, negate: bool, c: &[f64], a: usize, b: usize, out: &mut [f64], s: &mut SoftScratch) {
+    let n = out.len();
+    let sign = if negate { -1.0 } else { 1.0 };
+    let len = c.len();
+    if a >= len || n == 0 {
+        out.iter_mut().for_each(|o| *o = sign * f64::NEG_INFINITY);
+        return;
+    }
+    let w = b.saturating_sub(a).saturating_add(1).min(len);
+    let m = n + w - 1;
+    let par = s.parallel && m >= PARALLEL_MIN;
+    let SoftScratch {
+        hard,
+        y,
+        top,
+        refs,
+        weights,
+        prefix,
+        suffix,
+        ..
+    } = s;
+    y.clear();
+    y.extend(c[a..].iter().take(m).map(|&v| sign * v));
+    y.resize(m, f64::NEG_INFINITY);
+    top.resize(n, 0.0);
+    sliding(&Max, y, 0, w - 1, top, hard);
+    let y = &*y;
+    refs.clear();
+    refs.extend(y.chunks(w).map(|block| block.iter().copied().fold(f64::NEG_INFINITY, f64::max)));
+    let refs = &*refs;
+    weights.resize(m, [0.0; 4]);
+    prefix.resize(m, [0.0; 4]);
+    suffix.resize(m, [0.0; 4]);
+    for_blocks(par, weights, prefix, w, |k, wts, pre| {
+        let block = &y[k * w..k * w + wts.len()];
+        for (q, &v) in wts.iter_mut().zip(block) {
+            *q = weight(beta, v, refs[k]);
+        }
+        let mut acc = [0.0; 4];
+        for (p, &q) in pre.iter_mut().zip(wts.iter()) {
+            acc = add4(acc, q);
+            *p = acc;
+        }
+    });
+    let weights = &*weights;
+    for_outputs(par, suffix, w, |k, suf| {
+        let wts = &weights[k * w..k * w + suf.len()];
+        let mut acc = [0.0; 4];
+        for (p, &q) in suf.iter_mut().zip(wts).rev() {
+            acc = add4(acc, q);
+            *p = acc;
+        }
+    });
+    let (prefix, suffix, top) = (&*prefix, &*suffix, &*top);
+    let exact = |u: usize| -> f64 {
+        y[u..u + w]
+            .iter()
+            .fold(SoftMax::EMPTY, |acc, &v| acc.merge(SoftMax::single(v), beta))
+            .value()
+    };
+    for_outputs(par, out, w, |k, ob| {
+        let (r0, r1) = (refs[k], refs.get(k + 1).copied().unwrap_or(f64::NEG_INFINITY));
+        let (s0, s1) = if r0 >= r1 {
+            (1.0, if r1 == f64::NEG_INFINITY { 0.0 } else { (beta * (r1 - r0)).exp() })
+        } else {
+            (if r0 == f64::NEG_INFINITY { 0.0 } else { (beta * (r0 - r1)).exp() }, 1.0)
+        };
+        for (i, o) in ob.iter_mut().enumerate() {
+            let u = k * w + i;
+            let hmax = top[u];
+            let v = if hmax.is_infinite() || hmax == 0.0 {
+                hmax
+            } else {
+                let (sums, r) = if i == 0 {
+                    (suffix[u], r0)
+                } else {
+                    let (x, z) = (suffix[u], prefix[u + w - 1]);
+                    (
+                        [
+                            x[0] * s0 + z[0] * s1,
+                            x[1] * s0 + z[1] * s1,
+                            x[2] * s0 + z[2] * s1,
+                            x[3] * s0 + z[3] * s1,
+                        ],
+                        r0.max(r1),
+                    )
+                };
+                if !(beta * (r - hmax) <= MAX_SHIFT) {
+                    exact(u)
+                } else if hmax > 0.0 {
+                    let v = sums[3] / sums[2];
+                    if v > 0.0 {
+                        v
+                    } else {
+                        f64::from_bits(1)
+                    }
+                } else {
+                    let v = sums[1] / sums[0];
+                    if v < 0.0 {
+                        v
+                    } else {
+                        -f64::from_bits(1)
+                    }
+                }
+            };
+            *o = sign * v;
+        }
+    });
+}
+
 
 #[cfg(test)]
 mod tests {
@@ -249,6 +466,25 @@ mod tests {
             sliding(&SoftMinReduction(beta), &c, a, a + extra, &mut s, &mut Scratch::default());
             for (x, y) in h.iter().zip(&s) {
                 prop_assert_eq!(*x >= 0.0, *y >= 0.0);
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn fast_soft_matches_exact(c in prop::collection::vec(prop_oneof![Just(0.0f64), Just(f64::INFINITY), Just(f64::NEG_INFINITY), -3.0f64..3.0, -1e6f64..1e6], 0..50), a in 0usize..5, extra in 0usize..14, n in 0usize..55, beta in prop_oneof![0.1f64..20.0, Just(100.0)]) {
+            for negate in [false, true] {
+                let mut fast = vec![f64::NAN; n];
+                sliding_soft(beta, negate, &c, a, a + extra, &mut fast, &mut SoftScratch::default());
+                let mut slow = vec![f64::NAN; n];
+                if negate {
+                    sliding(&SoftMinReduction(beta), &c, a, a + extra, &mut slow, &mut Scratch::default());
+                } else {
+                    sliding(&SoftMaxReduction(beta), &c, a, a + extra, &mut slow, &mut Scratch::default());
+                }
+                for (u, (x, y)) in fast.iter().zip(&slow).enumerate() {
+                    prop_assert!(x == y || (x - y).abs() <= 1e-9 * (1.0 + y.abs()), "u={} {} vs {}", u, x, y);
+                }
             }
         }
     }

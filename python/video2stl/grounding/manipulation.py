@@ -1,0 +1,419 @@
+"""Manipulation predicate library (paper Sec. 4.1 vocabulary; Appendix "Example Grounding -
+PushCube").
+
+Signals follow ``docs/DATASETS.md``: ``<role>_pos`` ``[T,3]`` for each entity role (effector,
+object, goal, receptacle, handle, ...), ``object_quat`` ``[T,4]`` (w, x, y, z), ``grasped``
+``[T]`` (0/1), ``support_z`` ``[T]`` (the object-centre height when resting on the support),
+``<role>_qpos`` ``[T]`` for an articulated part. The PushCube quantities are exactly the
+appendix's::
+
+    d_eo(t)   = ||p_e(t) - p_o(t)||_2             d_g(t) = ||p_o,xy(t) - p_g,xy||_2
+    d_disp(t) = ||p_o,xy(t) - p_o,xy(0)||_2        P(t)   = d_g(0) - d_g(t)
+    m(t)      = ||p_o,xy(t) - p_o,xy(t-1)||_2      (m(0) = 0: no previous sample)
+
+    Near = delta_near - d_eo            Toward_goal = P - delta_progress
+    Displaced = d_disp - delta_displaced  At_goal = delta_goal - d_g
+    On_support = delta_z - |z_o - z_support|   Static = delta_static - m
+    Engaged = min(Near, m - delta_engaged)
+
+The remaining predicates follow the same principle (Sec. 4.3): Grasped = min(g - 1/2,
+delta_grasp - d_eo), Released = min(1/2 - g, d_eo - delta_release), Upright = delta_upright -
+theta (tilt of the object's body axis from world z, from the quaternion), In_receptacle =
+delta_in - ||p_o - p_r||, Open = q - delta_open.
+
+Where each quantile is taken from (the sample rules): the manipulated entity's *interaction
+phase* — from the first step its planar displacement from its start reaches
+``interaction_start`` (5 %) of its final displacement to the first step it reaches
+``interaction_end`` (95 %), the part of the trajectory where the effector moves it — and the
+*terminal phase* after that to the last step. ``docs/GROUNDING.md`` has the table per predicate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from video2stl.datasets import Trajectory
+from video2stl.grounding.config import GroundingConfig
+from video2stl.grounding.frames import SignalFrame
+from video2stl.grounding.predicates import (
+    Atom,
+    Domain,
+    Feature,
+    SampleRule,
+    Term,
+    TermPredicate,
+    check_roles,
+)
+from video2stl.grounding.quantiles import FloatArray, GroundingError
+
+ROLES = ("effector", "object", "receptacle", "handle", "articulated_part", "goal", "support")
+"""Entity roles of the manipulation ontology (Sec. 4.1)."""
+
+_NON_EFFECTOR = tuple(r for r in ROLES if r != "effector")
+
+
+def _position(frame_view: Mapping[str, FloatArray], role: str) -> FloatArray:
+    name = f"{role}_pos"
+    if name not in frame_view:
+        raise GroundingError(
+            f"signal {name!r} (position of the {role}) is needed but missing; "
+            f"available signals: {sorted(frame_view)}"
+        )
+    return frame_view[name]
+
+
+def _planar_norm(delta: FloatArray) -> FloatArray:
+    return np.asarray(np.linalg.norm(delta[..., :2], axis=-1), dtype=np.float64)
+
+
+def distance(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """``||p_a(t) - p_b(t)||_2`` for ``Name(a, b)``."""
+    a, b = atom.args[0], atom.args[1]
+    delta = _position(frame.current, a) - _position(frame.current, b)
+    return np.asarray(np.linalg.norm(delta, axis=-1), dtype=np.float64)
+
+
+def effector_distance(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """``d_eo(t)`` between the effector and the atom's (first) entity argument."""
+    delta = _position(frame.current, "effector") - _position(frame.current, atom.args[-1])
+    return np.asarray(np.linalg.norm(delta, axis=-1), dtype=np.float64)
+
+
+def goal_distance(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """Planar ``d_g(t) = ||p_o,xy(t) - p_g,xy(t)||_2``."""
+    return _planar_norm(_position(frame.current, atom.args[0]) - _position(frame.current, "goal"))
+
+
+def displacement(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """Planar ``d_disp(t) = ||p_o,xy(t) - p_o,xy(0)||_2``."""
+    role = atom.args[0]
+    return _planar_norm(_position(frame.current, role) - _position(frame.first, role))
+
+
+def progress(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """Cumulative goal progress ``P(t) = d_g(0) - d_g(t)``."""
+    role = atom.args[0]
+    start = _planar_norm(_position(frame.first, role) - _position(frame.first, "goal"))
+    return start - goal_distance(frame, atom)
+
+
+def motion(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """Instantaneous planar motion ``m(t) = ||p_xy(t) - p_xy(t-1)||_2`` of the last argument."""
+    role = atom.args[-1]
+    return _planar_norm(_position(frame.current, role) - _position(frame.previous, role))
+
+
+def support_offset(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """``|z_o(t) - z_support(t)|``."""
+    z = _position(frame.current, atom.args[0])[..., 2]
+    return np.abs(z - frame.now("support_z"))
+
+
+def grasp_flag(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """The 0/1 grasp flag ``g(t)``."""
+    return frame.now("grasped")
+
+
+AXES = ("x", "y", "z")
+
+
+def up_component(quaternion: FloatArray, axis: str) -> FloatArray:
+    """World-z component of the body ``axis`` rotated by unit quaternions ``[..., 4]`` (wxyz)."""
+    w, x, y, z = (quaternion[..., i] for i in range(4))
+    if axis == "x":
+        return 2.0 * (x * z - w * y)
+    if axis == "y":
+        return 2.0 * (y * z + w * x)
+    return 1.0 - 2.0 * (x * x + y * y)
+
+
+def tilt(axis: str) -> Feature:
+    """Angle (rad) between the object's body ``axis`` and world z, from ``object_quat`` (wxyz)."""
+
+    def feature(frame: SignalFrame, atom: Atom) -> FloatArray:
+        up = up_component(frame.now(f"{atom.args[0]}_quat"), axis)
+        return np.asarray(np.arccos(np.clip(up, -1.0, 1.0)), dtype=np.float64)
+
+    return feature
+
+
+def joint_position(frame: SignalFrame, atom: Atom) -> FloatArray:
+    """The articulated part's joint position ``q(t)`` (signal ``<role>_qpos``)."""
+    return frame.now(f"{atom.args[0]}_qpos")
+
+
+def entity_track(trajectory: Trajectory, role: str) -> FloatArray:
+    """Displacement of ``role`` from its start over the trajectory: planar for ``<role>_pos``,
+    absolute for a joint ``<role>_qpos``."""
+    signals = trajectory.signals
+    if f"{role}_pos" in signals:
+        return _planar_norm(signals[f"{role}_pos"] - signals[f"{role}_pos"][:1])
+    if f"{role}_qpos" in signals:
+        q = signals[f"{role}_qpos"].reshape(trajectory.length, -1)
+        return np.asarray(np.linalg.norm(q - q[:1], axis=-1), dtype=np.float64)
+    raise GroundingError(
+        f"the phases of the {role} need signal '{role}_pos' or '{role}_qpos'; "
+        f"available signals: {sorted(signals)}"
+    )
+
+
+def phase_bounds(
+    trajectory: Trajectory, role: str, config: GroundingConfig
+) -> tuple[int, int] | None:
+    """``(t_start, t_end)`` of ``role``'s interaction phase, or None if it never moves."""
+    track = entity_track(trajectory, role)
+    final = float(track[-1])
+    if not final > 0.0:
+        return None
+    start = int(np.argmax(track >= config.interaction_start * final))
+    end = int(np.argmax(track >= config.interaction_end * final))
+    return start, max(start, end)
+
+
+@dataclass(frozen=True)
+class InteractionPhase(SampleRule):
+    """Samples of the interaction phase of the entity named by argument ``index``."""
+
+    index: int
+
+    def describe(self) -> str:
+        return f"interaction phase of argument {self.index + 1}"
+
+    def select(
+        self, trajectory: Trajectory, atom: Atom, values: FloatArray, config: GroundingConfig
+    ) -> FloatArray:
+        bounds = phase_bounds(trajectory, atom.args[self.index], config)
+        return values[:0] if bounds is None else values[bounds[0] : bounds[1] + 1]
+
+
+@dataclass(frozen=True)
+class TerminalPhase(SampleRule):
+    """Samples from the end of argument ``index``'s interaction phase to the last step."""
+
+    index: int
+
+    def describe(self) -> str:
+        return f"terminal phase of argument {self.index + 1}"
+
+    def select(
+        self, trajectory: Trajectory, atom: Atom, values: FloatArray, config: GroundingConfig
+    ) -> FloatArray:
+        bounds = phase_bounds(trajectory, atom.args[self.index], config)
+        return values[:0] if bounds is None else values[bounds[1] :]
+
+
+@dataclass(frozen=True)
+class TrajectoryMaximum(SampleRule):
+    """One value per trajectory: its largest value (a persistent property's worst case)."""
+
+    def describe(self) -> str:
+        return "per-trajectory maximum over all samples (persistent property)"
+
+    def select(
+        self, trajectory: Trajectory, atom: Atom, values: FloatArray, config: GroundingConfig
+    ) -> FloatArray:
+        return np.asarray(values.max(keepdims=True), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class WhileGrasped(SampleRule):
+    """Samples where the grasp flag is set."""
+
+    def describe(self) -> str:
+        return "samples with grasped = 1"
+
+    def select(
+        self, trajectory: Trajectory, atom: Atom, values: FloatArray, config: GroundingConfig
+    ) -> FloatArray:
+        flag = trajectory.signals.get("grasped")
+        return values[:0] if flag is None else values[flag == 1.0]
+
+
+@dataclass(frozen=True)
+class AfterRelease(SampleRule):
+    """Samples after the last step with the grasp flag set (trajectories that grasp at all)."""
+
+    def describe(self) -> str:
+        return "samples after the last grasped = 1 step"
+
+    def select(
+        self, trajectory: Trajectory, atom: Atom, values: FloatArray, config: GroundingConfig
+    ) -> FloatArray:
+        flag = trajectory.signals.get("grasped")
+        if flag is None or not np.any(flag == 1.0):
+            return values[:0]
+        return values[int(np.flatnonzero(flag == 1.0)[-1]) + 1 :]
+
+
+class _Manipulation(TermPredicate):
+    domain: Domain = "manipulation"
+    roles: tuple[tuple[str, ...], ...]
+    formula: str
+
+    def check(self, atom: Atom) -> None:
+        check_roles(atom, self.roles)
+        if len(atom.args) == 2 and atom.args[0] == atom.args[1]:
+            raise GroundingError(f"{atom.text}: the two arguments must name different roles")
+
+    def describe(self, atom: Atom) -> str:
+        text = self.formula
+        for index, role in enumerate(atom.args):
+            text = text.replace(f"<{index}>", role)
+        return text
+
+
+class Near(_Manipulation):
+    name, meaning = "Near", "a is close to b"
+    roles = (ROLES, ROLES)
+    formula = "delta_near - ||<0>_pos - <1>_pos||_2"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        if "effector" in atom.args:
+            other = 1 if atom.args[0] == "effector" else 0
+            rule: SampleRule = InteractionPhase(other)
+        else:
+            rule = TerminalPhase(0)
+        return (Term("delta_near", distance, f"||{atom.args[0]}_pos - {atom.args[1]}_pos||_2",
+                     "upper", rule),)
+
+
+class Engaged(_Manipulation):
+    name, meaning = "Engaged", "the effector is near x and x moves"
+    roles = (("effector",), _NON_EFFECTOR)
+    formula = "min(delta_near - ||effector_pos - <1>_pos||_2, m_<1> - delta_engaged)"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        x = atom.args[1]
+        return (
+            Term("delta_near", effector_distance, f"||effector_pos - {x}_pos||_2", "upper",
+                 InteractionPhase(1)),
+            Term("delta_engaged", motion, f"m(t) = ||{x}_pos,xy(t) - {x}_pos,xy(t-1)||_2",
+                 "lower", InteractionPhase(1)),
+        )
+
+
+class Grasped(_Manipulation):
+    name, meaning = "Grasped", "the grasp flag is set with the effector at the object"
+    roles = (("object",),)
+    formula = "min(grasped - 1/2, delta_grasp - ||effector_pos - <0>_pos||_2)"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        return (
+            Term("flag_grasped", grasp_flag, "grasped", "lower", WhileGrasped(), fixed=0.5),
+            Term("delta_grasp", effector_distance, f"||effector_pos - {atom.args[0]}_pos||_2",
+                 "upper", WhileGrasped()),
+        )
+
+
+class Released(_Manipulation):
+    name, meaning = "Released", "the grasp flag is clear and the effector has moved off"
+    roles = (("object",),)
+    formula = "min(1/2 - grasped, ||effector_pos - <0>_pos||_2 - delta_release)"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        return (
+            Term("flag_released", grasp_flag, "grasped", "upper", AfterRelease(), fixed=0.5),
+            Term("delta_release", effector_distance, f"||effector_pos - {atom.args[0]}_pos||_2",
+                 "lower", AfterRelease()),
+        )
+
+
+class Displaced(_Manipulation):
+    name, meaning = "Displaced", "the object has moved away from its start"
+    roles = (("object",),)
+    formula = "||<0>_pos,xy(t) - <0>_pos,xy(0)||_2 - delta_displaced"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        o = atom.args[0]
+        return (Term("delta_displaced", displacement, f"d_disp(t) = ||{o}_pos,xy(t) - "
+                     f"{o}_pos,xy(0)||_2", "lower", TerminalPhase(0)),)
+
+
+class TowardGoal(_Manipulation):
+    name, meaning = "Toward_goal", "the object has come closer to the goal"
+    roles = (("object",),)
+    formula = "(d_g(0) - d_g(t)) - delta_progress, d_g = ||<0>_pos,xy - goal_pos,xy||_2"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        return (Term("delta_progress", progress, "P(t) = d_g(0) - d_g(t)", "lower",
+                     InteractionPhase(0)),)
+
+
+class AtGoal(_Manipulation):
+    name, meaning = "At_goal", "the object is in the goal region"
+    roles = (("object",),)
+    formula = "delta_goal - ||<0>_pos,xy - goal_pos,xy||_2"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        return (Term("delta_goal", goal_distance,
+                     f"d_g(t) = ||{atom.args[0]}_pos,xy - goal_pos,xy||_2", "upper",
+                     TerminalPhase(0)),)
+
+
+class OnSupport(_Manipulation):
+    name, meaning = "On_support", "the object rests on the support"
+    roles = (("object",), ("support",))
+    formula = "delta_z - |<0>_pos,z - support_z|"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        return (Term("delta_z", support_offset, f"|{atom.args[0]}_pos,z - support_z|", "upper",
+                     TrajectoryMaximum()),)
+
+
+class InReceptacle(_Manipulation):
+    name, meaning = "In_receptacle", "the object is inside the receptacle"
+    roles = (("object",), ("receptacle",))
+    formula = "delta_in - ||<0>_pos - <1>_pos||_2"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        return (Term("delta_in", distance, f"||{atom.args[0]}_pos - {atom.args[1]}_pos||_2",
+                     "upper", TerminalPhase(0)),)
+
+
+class Static(_Manipulation):
+    name, meaning = "Static", "x is at rest"
+    roles = (ROLES,)
+    formula = "delta_static - ||<0>_pos,xy(t) - <0>_pos,xy(t-1)||_2"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        x = atom.args[0]
+        return (Term("delta_static", motion, f"m(t) = ||{x}_pos,xy(t) - {x}_pos,xy(t-1)||_2",
+                     "upper", TerminalPhase(0)),)
+
+
+class Upright(_Manipulation):
+    name, meaning = "Upright", "the object's axis is close to vertical"
+    roles = (("object",),)
+    formula = "delta_upright - theta(t), theta = tilt of the body axis from world z"
+
+    def __init__(self, axis: str = "z") -> None:
+        if axis not in AXES:
+            raise GroundingError(f"upright axis must be one of x, y, z, got {axis!r}")
+        self.axis = axis
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        return (Term("delta_upright", tilt(self.axis),
+                     f"theta(t) = angle({self.axis}-axis of {atom.args[0]}_quat, world z)",
+                     "upper", TerminalPhase(0)),)
+
+
+class Open(_Manipulation):
+    name, meaning = "Open", "the articulated part is open"
+    roles = (("articulated_part",),)
+    formula = "<0>_qpos - delta_open"
+
+    def terms(self, atom: Atom) -> Sequence[Term]:
+        return (Term("delta_open", joint_position, f"{atom.args[0]}_qpos", "lower",
+                     TerminalPhase(0)),)
+
+
+def manipulation_library(config: GroundingConfig) -> dict[str, TermPredicate]:
+    """Every manipulation predicate definition, by name."""
+    definitions: list[TermPredicate] = [
+        Near(), Engaged(), Grasped(), Released(), Displaced(), TowardGoal(), AtGoal(),
+        OnSupport(), InReceptacle(), Static(), Upright(config.upright_axis), Open(),
+    ]
+    return {d.name: d for d in definitions}

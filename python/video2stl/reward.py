@@ -1,0 +1,303 @@
+"""The two-timescale temporal reward (paper Sec. 4.6, eqs. 5-6; Algorithm 1 lines 6-8).
+
+:func:`build_reward` turns a filtered bank into a reward definition recorded in the artifact:
+
+* ``Phi_local`` = kept candidates with ``span <= H_local`` (Sec. 4.6.1). ``H_local`` defaults
+  to the smallest span among the kept manipulation candidates (so ``Phi_local`` is never empty)
+  and to the largest for locomotion (every kept formula is local, as in the paper's locomotion
+  rewards);
+* normalisation scales ``s_i = Q_alpha(|rho_sp_i(W_t)|)`` over every step of every ``D_ground``
+  trajectory (default ``alpha = 0.5``), or the locomotion tables' ``s_i = 1``;
+* weights ``w_i`` (1 unless a preset or the caller gives others, e.g. Qwen's phi6 = 0.70);
+* the backbone (Sec. 4.6.2, manipulation only unless named): the kept candidate the kernel's
+  :class:`video2stl.PrefixMonitor` accepts as a nested sequence with the most stages, ties
+  broken by the longer span, then by bank order — or the candidate the caller names.
+
+:class:`TwoTimescaleReward` computes, per environment and step,
+``r_local = sum_i w_i tanh(rho_sp_i(W_t) / s_i) / sum_i w_i`` over ``Phi_local`` on the
+trailing window (``video2stl.RollingMonitor`` with the sign-preserving Boltzmann semantics;
+uniform weights give eq. 5's mean), ``r_progress = (b_t - b_{t-1}) / K`` from the prefix
+monitor, and ``r = lambda_L r_local + lambda_P r_progress`` (eq. 6). So
+``|lambda_L r_local| <= lambda_L`` per step and ``sum_t r_progress <= 1`` per episode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+import video2stl as v2s
+from video2stl.datasets import Trajectory, TrajectorySet
+from video2stl.filtering import default_semantics, grounded_formula, recorded_split
+from video2stl.grounding.artifact import FormulaRecord, GroundedBank, RewardRecord, ScaleRecord
+from video2stl.grounding.locomotion import preset
+from video2stl.grounding.margins import MarginModel, MarginStream
+from video2stl.grounding.quantiles import FloatArray, GroundingError, Sample, empirical_quantile
+
+DEFAULT_SCALE_QUANTILE = 0.5
+
+
+def _backbone_stages(record: FormulaRecord, predicates: Sequence[str]) -> int | None:
+    """Stage count K if the kernel's prefix monitor accepts the candidate, else None."""
+    try:
+        monitor = v2s.PrefixMonitor.from_formula(grounded_formula(record), num_envs=1,
+                                                 predicates=list(predicates))
+    except ValueError:
+        return None
+    return int(monitor.num_stages)
+
+
+def _choose_backbone(
+    kept: Sequence[FormulaRecord], predicates: Sequence[str], named: str | None, domain: str
+) -> tuple[FormulaRecord | None, int | None, str]:
+    if named is not None:
+        matches = [r for r in kept if r.candidate_id == named]
+        if not matches:
+            raise GroundingError(
+                f"backbone {named!r} is not a kept candidate; kept: "
+                f"{[r.candidate_id for r in kept]}"
+            )
+        stages = _backbone_stages(matches[0], predicates)
+        if stages is None:
+            raise GroundingError(
+                f"backbone {named!r} is not a nested-sequence formula F_[0,H](mu1 AND "
+                f"F_[0,h1](mu2 AND ...)): {matches[0].formula}"
+            )
+        return matches[0], stages, "named by the user"
+    if domain == "locomotion":
+        return None, None, "none: the locomotion reward is local only (Sec. 4.6.2)"
+    ranked = []
+    for position, record in enumerate(kept):
+        stages = _backbone_stages(record, predicates)
+        if stages is not None:
+            ranked.append((stages, record.span or 0, -position, record))
+    if not ranked:
+        return None, None, "none: no kept candidate is a nested sequence"
+    stages, _, _, record = max(ranked, key=lambda item: item[:3])
+    return record, stages, "most stages, then the longest span, then bank order"
+
+
+def _scale(
+    column: int, rolled: Sequence[FloatArray], q: float, candidate: str
+) -> ScaleRecord:
+    finite = [np.abs(r[:, column][np.isfinite(r[:, column])]) for r in rolled]
+    sample = Sample.pool(finite)
+    what = f"the normalisation scale of {candidate}"
+    value = empirical_quantile(sample, q, what)
+    note = None
+    if not value > 0.0:
+        value = float(sample.values.max()) if sample.values.max() > 0.0 else 1.0
+        note = (f"Q{q:g} of |rho| is 0 on D_ground; using the largest |rho| instead"
+                if value != 1.0 else "|rho| is 0 on all of D_ground; scale set to 1")
+    return ScaleRecord(value=value, quantile=q, n_trajectories=sample.n_trajectories,
+                       n_samples=sample.n_samples, source="data", note=note)
+
+
+def build_reward(
+    grounded: GroundedBank,
+    trajectories: TrajectorySet,
+    *,
+    local_horizon: int | None = None,
+    backbone: str | None = None,
+    lambda_local: float = 1.0,
+    lambda_progress: float = 1.0,
+    scale_quantile: float = DEFAULT_SCALE_QUANTILE,
+    weights: Mapping[str, float] | None = None,
+    semantics: v2s.Boltzmann | None = None,
+) -> GroundedBank:
+    """A copy of the filtered ``grounded`` with its :class:`RewardRecord` (see module docs)."""
+    kept = grounded.kept
+    if not kept:
+        raise GroundingError("no candidate passed the filter: nothing to build a reward on")
+    for name, value in (("lambda_local", lambda_local), ("lambda_progress", lambda_progress)):
+        if not (np.isfinite(value) and value >= 0.0):
+            raise GroundingError(f"{name} must be finite and >= 0, got {value}")
+    spans = {r.candidate_id: r.span or 0 for r in kept}
+    if local_horizon is None:
+        if grounded.domain == "locomotion":
+            local_horizon, rule = max(spans.values()), "the largest span among kept candidates"
+        else:
+            local_horizon, rule = min(spans.values()), "the smallest span among kept candidates"
+    else:
+        rule = "given by the user"
+    if local_horizon < 0:
+        raise GroundingError(f"local_horizon must be >= 0, got {local_horizon}")
+    local = [r for r in kept if spans[r.candidate_id] <= local_horizon]
+    if not local:
+        raise GroundingError(
+            f"no kept candidate has span <= H_local = {local_horizon}; the smallest span is "
+            f"{min(spans.values())}"
+        )
+    model = MarginModel.from_artifact(grounded)
+    chosen_backbone, stages, backbone_rule = _choose_backbone(kept, model.predicates, backbone,
+                                                              grounded.domain)
+    smooth = semantics or default_semantics(grounded)
+    locomotion_preset = (preset(grounded.preset.name, grounded.preset.mode)
+                         if grounded.preset is not None else None)
+    if locomotion_preset is not None:
+        scales = {r.candidate_id: ScaleRecord(value=1.0, quantile=scale_quantile, n_trajectories=0,
+                                              n_samples=0, source="preset",
+                                              note=f"s_i = 1 ({locomotion_preset.table})")
+                  for r in local}
+    else:
+        split = recorded_split(grounded, trajectories)
+        bank = v2s.Bank([grounded_formula(r) for r in local], predicates=model.predicates)
+        rolled = [bank.rolling(model.margins(t), window=local_horizon, semantics=smooth)
+                  for t in split.ground.trajectories]
+        scales = {r.candidate_id: _scale(i, rolled, scale_quantile, r.candidate_id)
+                  for i, r in enumerate(local)}
+    given = dict(locomotion_preset.weights if locomotion_preset else {})
+    given.update(weights or {})
+    unknown = sorted(set(given) - {r.candidate_id for r in grounded.formulas})
+    if unknown:
+        raise GroundingError(f"weights name unknown candidates {unknown}")
+    record = RewardRecord(
+        local_horizon=local_horizon, local_horizon_rule=rule,
+        local=[r.candidate_id for r in local],
+        backbone=None if chosen_backbone is None else chosen_backbone.candidate_id,
+        backbone_rule=backbone_rule, num_stages=stages, scales=scales,
+        weights={r.candidate_id: float(given.get(r.candidate_id, 1.0)) for r in local},
+        lambda_local=float(lambda_local), lambda_progress=float(lambda_progress),
+        beta_bool=smooth.beta_bool, beta_temporal=smooth.beta_temporal,
+    )
+    if sum(record.weights.values()) <= 0.0:
+        raise GroundingError("the local formulas' weights sum to 0")
+    return grounded.model_copy(update={"reward": record})
+
+
+@dataclass(frozen=True)
+class RewardStep:
+    """One batched step of the reward: every array has the env axis first."""
+
+    reward: FloatArray
+    local: FloatArray
+    progress: FloatArray
+    robustness: FloatArray
+    stage: npt.NDArray[np.int64]
+
+
+class TwoTimescaleReward:
+    """``r_t = lambda_L r_local + lambda_P r_progress`` for ``num_envs`` environments (eq. 6).
+
+    Feed raw signals with :meth:`step` (margins are computed from the grounded predicates) or
+    ready margins ``[B, P]`` (columns :attr:`predicates`) with :meth:`step_margins`; call
+    :meth:`reset` with a bool mask when environments start new episodes.
+    ``lambda_L`` / ``lambda_P`` default to the values recorded in the artifact.
+    """
+
+    def __init__(
+        self,
+        grounded: GroundedBank,
+        num_envs: int,
+        lambda_L: float | None = None,
+        lambda_P: float | None = None,
+    ) -> None:
+        if grounded.reward is None:
+            raise GroundingError("the bank has no reward definition yet (run build_reward or "
+                                 "`video2stl filter`)")
+        spec = grounded.reward
+        self.lambda_L = spec.lambda_local if lambda_L is None else float(lambda_L)
+        self.lambda_P = spec.lambda_progress if lambda_P is None else float(lambda_P)
+        for name, value in (("lambda_L", self.lambda_L), ("lambda_P", self.lambda_P)):
+            if not (np.isfinite(value) and value >= 0.0):
+                raise GroundingError(f"{name} must be finite and >= 0, got {value}")
+        model = MarginModel.from_artifact(grounded)
+        self.predicates = model.predicates
+        self.local_ids = list(spec.local)
+        self.backbone_id = spec.backbone
+        self._stream = MarginStream(model, num_envs)
+        local_bank = v2s.Bank([grounded_formula(grounded.formula(c)) for c in self.local_ids],
+                              predicates=model.predicates)
+        semantics = v2s.Boltzmann(beta=spec.beta_bool, beta_bool=spec.beta_bool,
+                                  beta_temporal=spec.beta_temporal)
+        self._monitor = v2s.RollingMonitor(local_bank, num_envs=self.num_envs,
+                                           window=spec.local_horizon, semantics=semantics)
+        self._scales = np.array([spec.scales[c].value for c in self.local_ids])
+        self._weights = np.array([spec.weights[c] for c in self.local_ids])
+        self._prefix = None if spec.backbone is None else v2s.PrefixMonitor.from_formula(
+            grounded_formula(grounded.formula(spec.backbone)), num_envs=self.num_envs,
+            predicates=model.predicates)
+
+    @property
+    def num_envs(self) -> int:
+        return self._stream.num_envs
+
+    @property
+    def num_stages(self) -> int:
+        return 0 if self._prefix is None else int(self._prefix.num_stages)
+
+    def step(self, signals: Mapping[str, npt.ArrayLike]) -> RewardStep:
+        """One step from raw signals ``name -> [B, ...]``."""
+        return self.step_margins(self._stream.push(signals))
+
+    def step_margins(self, margins: npt.ArrayLike) -> RewardStep:
+        """One step from grounded margins ``[B, P]``."""
+        array = np.ascontiguousarray(margins, dtype=np.float64)
+        if array.shape != (self.num_envs, len(self.predicates)):
+            raise GroundingError(f"margins must have shape ({self.num_envs}, "
+                                 f"{len(self.predicates)}), got {array.shape}")
+        robustness = np.asarray(self._monitor.push(array))
+        normalised = np.tanh(robustness / self._scales)
+        local = normalised @ self._weights / self._weights.sum()
+        if self._prefix is None:
+            progress = np.zeros(self.num_envs)
+            stage = np.zeros(self.num_envs, dtype=np.int64)
+        else:
+            progress = np.asarray(self._prefix.step(array), dtype=np.float64)
+            stage = np.asarray(self._prefix.stage, dtype=np.int64)
+        reward = self.lambda_L * local + self.lambda_P * progress
+        return RewardStep(reward=reward, local=local, progress=progress, robustness=robustness,
+                          stage=stage)
+
+    def reset(self, mask: npt.ArrayLike | None = None) -> None:
+        """Start new episodes in the selected environments (bool ``[B]``; all when None)."""
+        chosen = self._stream.mask(mask)
+        self._stream.reset(chosen)
+        self._monitor.reset(chosen)
+        if self._prefix is not None:
+            self._prefix.reset(chosen)
+
+
+@dataclass(frozen=True)
+class EpisodeReward:
+    """The reward over one whole trajectory, per step."""
+
+    reward: FloatArray
+    local: FloatArray
+    progress: FloatArray
+    stage: npt.NDArray[np.int64]
+    robustness: FloatArray
+
+
+def evaluate_reward(
+    grounded: GroundedBank, trajectories: Sequence[Trajectory]
+) -> list[EpisodeReward]:
+    """The reward of every trajectory, all trajectories batched as environments.
+
+    Shorter trajectories are padded with their last sample; the monitors are causal, so steps
+    before a trajectory's end are unaffected and the padded steps are dropped.
+    """
+    if not trajectories:
+        return []
+    reward = TwoTimescaleReward(grounded, num_envs=len(trajectories))
+    longest = max(t.length for t in trajectories)
+    names = list(trajectories[0].signals)
+    steps = []
+    for t in range(longest):
+        signals = {name: np.stack([tr.signals[name][min(t, tr.length - 1)] for tr in trajectories])
+                   for name in names}
+        steps.append(reward.step(signals))
+    out = []
+    for index, trajectory in enumerate(trajectories):
+        rows = steps[: trajectory.length]
+        out.append(EpisodeReward(
+            reward=np.array([s.reward[index] for s in rows]),
+            local=np.array([s.local[index] for s in rows]),
+            progress=np.array([s.progress[index] for s in rows]),
+            stage=np.array([s.stage[index] for s in rows], dtype=np.int64),
+            robustness=np.stack([s.robustness[index] for s in rows]),
+        ))
+    return out

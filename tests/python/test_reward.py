@@ -1,0 +1,188 @@
+"""The two-timescale reward (paper Sec. 4.6, eqs. 5-6): bounds, resets, weights, backbone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_grounding_synthetic import pushcube_like, trot_like
+
+import video2stl as v2s
+from video2stl.datasets import TrajectorySet
+from video2stl.filtering import filter_bank
+from video2stl.grounding import GroundedBank, GroundingError, MarginModel, ground_bank, preset
+from video2stl.reward import TwoTimescaleReward, build_reward, evaluate_reward
+
+BANK = {
+    "near": "F_[0,H_task](Near(effector,object))",
+    "support": "G_[0,H_task](On_support(object,support))",
+    "sequence": "F_[0,H_task](Near(effector,object) AND F_[0,h_engage](Engaged(effector,object) "
+                "AND F_[0,h_progress](Toward_goal(object))))",
+    "pair": "F_[0,H_task](Toward_goal(object) AND F_[0,h_goal](At_goal(object)))",
+}
+
+
+@pytest.fixture(scope="module")
+def data() -> TrajectorySet:
+    return pushcube_like(successes=30, failures=6, seed=31)
+
+
+@pytest.fixture(scope="module")
+def filtered(data: TrajectorySet) -> GroundedBank:
+    grounded = ground_bank(BANK, data, bank_name="t", dataset_path="s")
+    return filter_bank(grounded, data, alpha=0.0)
+
+
+@pytest.fixture(scope="module")
+def rewarded(filtered: GroundedBank, data: TrajectorySet) -> GroundedBank:
+    return build_reward(filtered, data, lambda_local=0.7, lambda_progress=2.5)
+
+
+def test_reward_definition_follows_the_documented_rules(rewarded: GroundedBank) -> None:
+    spec = rewarded.reward
+    assert spec is not None
+    kept = {f.candidate_id: f.span or 0 for f in rewarded.kept}
+    assert spec.local_horizon == min(kept.values())
+    assert set(spec.local) == {c for c, span in kept.items() if span <= spec.local_horizon}
+    assert spec.backbone == "sequence" and spec.num_stages == 3
+    assert all(s.value > 0 and s.quantile == 0.5 for s in spec.scales.values())
+
+
+def _random_margins(rng: np.random.Generator, steps: int, envs: int, columns: int) -> np.ndarray:
+    return rng.normal(0.0, 0.05, (steps, envs, columns))
+
+
+def test_reward_is_bounded_and_progress_sums_to_at_most_lambda_p(rewarded: GroundedBank) -> None:
+    envs = 6
+    reward = TwoTimescaleReward(rewarded, num_envs=envs)
+    assert (reward.lambda_L, reward.lambda_P) == (0.7, 2.5) and reward.num_stages == 3
+    rng = np.random.default_rng(0)
+    totals = np.zeros(envs)
+    for t, margins in enumerate(_random_margins(rng, 120, envs, len(reward.predicates))):
+        step = reward.step_margins(margins + 0.04 * np.sin(t / 7.0))
+        local_part = step.reward - reward.lambda_P * step.progress
+        assert np.all(np.abs(local_part) <= reward.lambda_L + 1e-12)
+        assert np.all(np.abs(step.local) <= 1.0)
+        assert np.all(step.progress >= 0.0)
+        totals += reward.lambda_P * step.progress
+        assert np.all(totals <= reward.lambda_P + 1e-12)
+        if t % 40 == 39:
+            done = rng.random(envs) < 0.5
+            reward.reset(done)
+            totals[done] = 0.0
+
+
+def test_progress_reaches_lambda_p_on_a_completed_backbone(rewarded: GroundedBank,
+                                                           data: TrajectorySet) -> None:
+    episodes = evaluate_reward(rewarded, data.successful().trajectories)
+    assert all(e.progress.sum() <= 1.0 + 1e-12 for e in episodes)
+    assert np.mean([e.stage[-1] == 3 for e in episodes]) > 0.8
+    completed = next(e for e in episodes if e.stage[-1] == 3)
+    assert completed.progress.sum() == pytest.approx(1.0)
+    assert np.all(np.diff(completed.stage) >= 0)
+
+
+def test_reset_clears_the_state_of_the_chosen_env_only(rewarded: GroundedBank) -> None:
+    rng = np.random.default_rng(1)
+    columns = len(TwoTimescaleReward(rewarded, num_envs=1).predicates)
+    stream = rng.normal(0.0, 0.05, (50, columns))
+    pair = TwoTimescaleReward(rewarded, num_envs=2)
+    alone = TwoTimescaleReward(rewarded, num_envs=1)
+    reference = [alone.step_margins(row[None]) for row in stream]
+    for t in range(30):
+        pair.step_margins(np.stack([stream[t], stream[t]]))
+    pair.reset(np.array([False, True]))
+    for t in range(20):
+        step = pair.step_margins(np.stack([stream[30 + t], stream[t]]))
+        for key in ("reward", "local", "progress", "robustness", "stage"):
+            np.testing.assert_allclose(getattr(step, key)[1], getattr(reference[t], key)[0])
+            np.testing.assert_allclose(getattr(step, key)[0], getattr(reference[30 + t], key)[0])
+
+
+def test_local_robustness_is_the_kernels_rolling_smooth_robustness(
+        rewarded: GroundedBank, data: TrajectorySet) -> None:
+    spec = rewarded.reward
+    assert spec is not None
+    model = MarginModel.from_artifact(rewarded)
+    trajectory = data.trajectories[0]
+    margins = model.margins(trajectory)
+    formulas = [v2s.parse(rewarded.formula(c).formula, params=rewarded.formula(c).params)
+                for c in spec.local]
+    semantics = v2s.Boltzmann(beta=spec.beta_bool, beta_bool=spec.beta_bool,
+                              beta_temporal=spec.beta_temporal)
+    expected = v2s.Bank(formulas, predicates=model.predicates).rolling(
+        margins, window=spec.local_horizon, semantics=semantics)
+    episode = evaluate_reward(rewarded, [trajectory])[0]
+    np.testing.assert_allclose(episode.robustness, expected)
+    scales = np.array([spec.scales[c].value for c in spec.local])
+    np.testing.assert_allclose(episode.local, np.tanh(expected / scales).mean(axis=1))
+
+
+def test_raw_signals_and_margins_give_the_same_reward(rewarded: GroundedBank,
+                                                      data: TrajectorySet) -> None:
+    trajectory = data.trajectories[2]
+    model = MarginModel.from_artifact(rewarded)
+    by_margins = TwoTimescaleReward(rewarded, num_envs=1)
+    by_signals = TwoTimescaleReward(rewarded, num_envs=1)
+    for t, row in enumerate(model.margins(trajectory)):
+        a = by_margins.step_margins(row[None])
+        b = by_signals.step({k: v[t][None] for k, v in trajectory.signals.items()})
+        np.testing.assert_allclose(a.reward, b.reward)
+
+
+def test_weighted_local_reward(filtered: GroundedBank, data: TrajectorySet) -> None:
+    base = build_reward(filtered, data, local_horizon=10_000)
+    assert base.reward is not None and len(base.reward.local) >= 2
+    first, second = base.reward.local[:2]
+    weighted = build_reward(filtered, data, local_horizon=10_000, weights={first: 3.0})
+    assert weighted.reward is not None and weighted.reward.weights[first] == 3.0
+    episode = evaluate_reward(weighted, [data.trajectories[0]])[0]
+    spec = weighted.reward
+    scales = np.array([spec.scales[c].value for c in spec.local])
+    weights = np.array([spec.weights[c] for c in spec.local])
+    expected = np.tanh(episode.robustness / scales) @ weights / weights.sum()
+    np.testing.assert_allclose(episode.local, expected)
+    assert not np.allclose(episode.local, np.tanh(episode.robustness / scales).mean(axis=1))
+
+
+def test_named_backbone_and_errors(filtered: GroundedBank, data: TrajectorySet) -> None:
+    named = build_reward(filtered, data, backbone="pair")
+    assert named.reward is not None and named.reward.backbone == "pair"
+    assert named.reward.num_stages == 2 and named.reward.backbone_rule == "named by the user"
+    with pytest.raises(GroundingError, match="not a nested-sequence"):
+        build_reward(filtered, data, backbone="support")
+    with pytest.raises(GroundingError, match="not a kept candidate"):
+        build_reward(filtered, data, backbone="phi99")
+    with pytest.raises(GroundingError, match="H_local = 3"):
+        build_reward(filtered, data, local_horizon=3)
+    with pytest.raises(GroundingError, match="lambda_progress"):
+        build_reward(filtered, data, lambda_progress=-1.0)
+    with pytest.raises(GroundingError, match="unknown candidates"):
+        build_reward(filtered, data, weights={"nope": 1.0})
+
+
+def test_reward_input_errors(rewarded: GroundedBank, filtered: GroundedBank) -> None:
+    reward = TwoTimescaleReward(rewarded, num_envs=2)
+    with pytest.raises(GroundingError, match=r"shape \(2, "):
+        reward.step_margins(np.zeros((3, len(reward.predicates))))
+    with pytest.raises(GroundingError, match="bool array of shape"):
+        reward.reset(np.array([1, 0]))
+    with pytest.raises(GroundingError, match="no reward definition"):
+        TwoTimescaleReward(filtered, num_envs=1)
+    with pytest.raises(GroundingError, match="lambda_L"):
+        TwoTimescaleReward(rewarded, num_envs=1, lambda_L=float("nan"))
+
+
+def test_locomotion_reward_is_local_and_weighted_by_the_preset() -> None:
+    data = trot_like(count=8, length=150, seed=12)
+    bank = {"phi5": "G_[0,H](Trunk_height_stable(trunk))",
+            "phi6": "G_[0,H](F_[0,h_c](Contact(front_left)))"}
+    grounded = ground_bank(bank, data, bank_name="qwen", dataset_path="s",
+                           locomotion_preset=preset("qwen", "trot"))
+    rewarded = build_reward(filter_bank(grounded, data, alpha=0.0), data)
+    spec = rewarded.reward
+    assert spec is not None and spec.backbone is None and spec.num_stages is None
+    assert spec.weights == {"phi5": 1.0, "phi6": 0.70}
+    assert {s.value for s in spec.scales.values()} == {1.0}
+    assert spec.local_horizon == 50 and spec.beta_bool == pytest.approx(10.0)
+    episode = evaluate_reward(rewarded, [data.trajectories[0]])[0]
+    assert np.all(episode.progress == 0.0) and np.all(np.abs(episode.reward) <= 1.0)
