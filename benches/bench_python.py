@@ -76,7 +76,9 @@ def np_smax_sp(z: FloatArray, beta: float) -> FloatArray:
     finite = np.isfinite(z)
     shift = np.where(np.isfinite(top), top, 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        weights = np.where(selected & finite, np.exp(beta * (np.where(finite, z, 0.0) - shift)), 0.0)
+        weights = np.where(
+            selected & finite, np.exp(beta * (np.where(finite, z, 0.0) - shift)), 0.0
+        )
         mean = (weights * np.where(finite, z, 0.0)).sum(axis=-1) / weights.sum(axis=-1)
     top = top[..., 0]
     return np.where(np.isinf(top), top, np.where(top == 0.0, 0.0, mean))
@@ -179,7 +181,9 @@ class NumpyRolling:
     """Rolling-window robustness (paper Sec. 4.6.1) for ``B`` envs with a numpy history buffer:
     each push shifts the buffer and re-evaluates every formula at the window's first sample."""
 
-    def __init__(self, formulas: Sequence[NumpyFormula], num_envs: int, num_preds: int, window: int):
+    def __init__(
+        self, formulas: Sequence[NumpyFormula], num_envs: int, num_preds: int, window: int
+    ):
         self.formulas = formulas
         self.buffer = np.zeros((num_envs, window + 1, num_preds))
         self.filled = 0
@@ -278,7 +282,9 @@ def per_call(fn: Callable[[], object], repeats: int) -> float:
 
 
 def random_walk(rng: np.random.Generator, shape: tuple[int, ...], axis: int) -> FloatArray:
-    return np.cumsum(rng.normal(0.0, 0.1, size=shape), axis=axis) + rng.normal(0.0, 0.5, size=shape[-1])
+    return np.cumsum(rng.normal(0.0, 0.1, size=shape), axis=axis) + rng.normal(
+        0.0, 0.5, size=shape[-1]
+    )
 
 
 def max_diff(a: FloatArray, b: FloatArray) -> float:
@@ -295,27 +301,44 @@ def w1(rows: list[Row], quick: bool, rng: np.random.Generator) -> None:
     bank = v2s.Bank([formula])
     x = random_walk(rng, (steps, len(bank.predicates)), axis=0)
     label = f"W1 T={steps}"
-    for name, semantics, beta in (("hard", "hard", None), ("Boltzmann(10)", v2s.Boltzmann(beta=BETA), BETA)):
+    for name, semantics, beta in (
+        ("hard", "hard", None),
+        ("Boltzmann(10)", v2s.Boltzmann(beta=BETA), BETA),
+    ):
         ours = bank.robustness(x, semantics=semantics)
         seconds = per_call(partial(bank.robustness, x, semantics=semantics), repeats)
         rows.append(Row(label, "video2stl", name, seconds, "samples", steps, None))
         npf = numpy_formula(formula, bank.predicates, beta)
         theirs = npf.signal(x, steps)
         seconds = per_call(partial(npf.signal, x, steps), max(1, repeats // 3))
-        rows.append(Row(label, "numpy", name, seconds, "samples", steps, max_diff(ours[:, 0], theirs)))
+        rows.append(
+            Row(label, "numpy", name, seconds, "samples", steps, max_diff(ours[:, 0], theirs))
+        )
     if rtamt_version() is not None:
         spec = rtamt_spec(
             "eventually[0,200]((a>=0) and eventually[0,50]((b>=0) and eventually[0,50](c>=0)))",
             bank.predicates,
         )
-        data = {"time": list(range(steps)), **{p: x[:, i].tolist() for i, p in enumerate(bank.predicates)}}
+        data = {
+            "time": list(range(steps)),
+            **{p: x[:, i].tolist() for i, p in enumerate(bank.predicates)},
+        }
         start = time.perf_counter()
         result = spec.evaluate(data)
         seconds = time.perf_counter() - start
         theirs = np.array([value for _, value in result])
         ours = bank.robustness(x)[:, 0]
         rows.append(
-            Row(label, "rtamt offline", "hard", seconds, "samples", steps, max_diff(ours, theirs), "1 run")
+            Row(
+                label,
+                "rtamt offline",
+                "hard",
+                seconds,
+                "samples",
+                steps,
+                max_diff(ours, theirs),
+                "1 run",
+            )
         )
 
 
@@ -403,7 +426,9 @@ def w3_rolling(rows: list[Row], quick: bool, rng: np.random.Generator) -> None:
             rtamt_rolling(rows, label, stream, bank.predicates)
 
 
-def rtamt_rolling(rows: list[Row], label: str, stream: FloatArray, predicates: Sequence[str]) -> None:
+def rtamt_rolling(
+    rows: list[Row], label: str, stream: FloatArray, predicates: Sequence[str]
+) -> None:
     """RTAMT online, one monitor per env, on a hand-written past form of ``W3_FORMULA``:
     ``once[0,10]((once[10,10](a>=0)) and (once[0,10](b>=0)))`` is ``F_[0,10](a AND F_[0,10] b)``
     delayed by its span (RTAMT's ``pastify`` mis-delays operands of different depth)."""
@@ -446,7 +471,11 @@ def w3_prefix(rows: list[Row], quick: bool, rng: np.random.Generator) -> None:
     seconds, ours = drive(monitor.step, stream, 1)
     rows.append(Row(label, "video2stl", "hard", seconds, "env-steps", envs, None))
     columns = [bank.predicates.index(p) for p in ("Engaged(e,o)", "Toward_goal(o)", "At_goal(o)")]
-    deadlines = [PUSHCUBE_PARAMS["H_task"], PUSHCUBE_PARAMS["h_progress"], PUSHCUBE_PARAMS["h_goal"]]
+    deadlines = [
+        PUSHCUBE_PARAMS["H_task"],
+        PUSHCUBE_PARAMS["h_progress"],
+        PUSHCUBE_PARAMS["h_goal"],
+    ]
     baseline = NumpyPrefix(columns, deadlines, envs)
     seconds, theirs = drive(baseline.step, stream, 1)
     rows.append(Row(label, "numpy", "hard", seconds, "env-steps", envs, max_diff(ours, theirs)))
@@ -480,7 +509,9 @@ def report(rows: Sequence[Row]) -> str:
     lines = [HEADER, "|" + "---|" * 8]
     for r in rows:
         base = kernel.get((r.workload, r.semantics))
-        ratio = "1" if r.implementation == "video2stl" else (f"{r.seconds / base:.1f}" if base else "-")
+        ratio = (
+            "1" if r.implementation == "video2stl" else (f"{r.seconds / base:.1f}" if base else "-")
+        )
         diff = "-" if r.max_diff is None else f"{r.max_diff:.1e}"
         lines.append(
             f"| {r.workload} | {r.implementation} | {r.semantics} | {fmt_time(r.seconds)} | "

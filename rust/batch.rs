@@ -107,15 +107,23 @@ pub fn robustness(prog: &Program, x: &[f64], d: Dims, sem: Semantics) -> Result<
             });
         });
     };
-    crate::pool::pool()?.install(|| {
-        x.par_chunks(env_in.max(1))
-            .zip(out.par_chunks_mut((d.time * nf).max(1)))
-            .for_each(job);
-    });
+    if d.envs * d.time < SEQUENTIAL_SAMPLES {
+        x.chunks(env_in.max(1)).zip(out.chunks_mut((d.time * nf).max(1))).for_each(job);
+    } else {
+        crate::pool::pool()?.install(|| {
+            x.par_chunks(env_in.max(1))
+                .zip(out.par_chunks_mut((d.time * nf).max(1)))
+                .for_each(job);
+        });
+    }
     Ok(out)
 }
 
 const TIME_BLOCK: usize = 512;
+
+/// Inputs with fewer samples than this run on the calling thread: handing them to the pool
+/// costs more than it saves.
+const SEQUENTIAL_SAMPLES: usize = 4096;
 
 /// A single trace at least this long splits its window passes over the pool.
 const PARALLEL_TIME: usize = 1 << 14;
@@ -129,35 +137,43 @@ pub fn rolling(prog: &Program, x: &[f64], d: Dims, window: usize, sem: Semantics
         return Ok(out);
     }
     let env_in = d.time * d.preds;
-    crate::pool::pool()?.install(|| {
-        out.par_chunks_mut(d.time * nf)
+    let job = |(e, blk, oblock): (usize, usize, &mut [f64])| {
+        let t0 = blk * TIME_BLOCK;
+        let s0 = t0.saturating_sub(window);
+        let t1 = (t0 + TIME_BLOCK).min(d.time);
+        let rows = &x[e * env_in + s0 * d.preds..e * env_in + t1 * d.preds];
+        WS.with(|cell| {
+            let (ws, cols) = &mut *cell.borrow_mut();
+            transpose(rows, t1 - s0, d.preds, cols);
+            for (dt, orow) in oblock.chunks_mut(nf).enumerate() {
+                let t = t0 + dt;
+                let s = t.saturating_sub(window);
+                let view = Columns {
+                    data: cols,
+                    stride: t1 - s0,
+                    offset: s - s0,
+                    len: t - s + 1,
+                };
+                prog.eval(&view, 1, sem, ws, |f, vals| orow[f] = vals[0]);
+            }
+        });
+    };
+    if d.envs * d.time < SEQUENTIAL_SAMPLES {
+        out.chunks_mut(d.time * nf)
             .enumerate()
-            .flat_map(|(e, oe)| {
-                oe.par_chunks_mut(TIME_BLOCK * nf)
-                    .enumerate()
-                    .map(move |(blk, ob)| (e, blk, ob))
-            })
-            .for_each(|(e, blk, oblock)| {
-                let t0 = blk * TIME_BLOCK;
-                let s0 = t0.saturating_sub(window);
-                let t1 = (t0 + TIME_BLOCK).min(d.time);
-                let rows = &x[e * env_in + s0 * d.preds..e * env_in + t1 * d.preds];
-                WS.with(|cell| {
-                    let (ws, cols) = &mut *cell.borrow_mut();
-                    transpose(rows, t1 - s0, d.preds, cols);
-                    for (dt, orow) in oblock.chunks_mut(nf).enumerate() {
-                        let t = t0 + dt;
-                        let s = t.saturating_sub(window);
-                        let view = Columns {
-                            data: cols,
-                            stride: t1 - s0,
-                            offset: s - s0,
-                            len: t - s + 1,
-                        };
-                        prog.eval(&view, 1, sem, ws, |f, vals| orow[f] = vals[0]);
-                    }
-                });
-            });
-    });
+            .flat_map(|(e, oe)| oe.chunks_mut(TIME_BLOCK * nf).enumerate().map(move |(blk, ob)| (e, blk, ob)))
+            .for_each(job);
+    } else {
+        crate::pool::pool()?.install(|| {
+            out.par_chunks_mut(d.time * nf)
+                .enumerate()
+                .flat_map(|(e, oe)| {
+                    oe.par_chunks_mut(TIME_BLOCK * nf)
+                        .enumerate()
+                        .map(move |(blk, ob)| (e, blk, ob))
+                })
+                .for_each(job);
+        });
+    }
     Ok(out)
 }

@@ -11,6 +11,10 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::program::{Columns, Program, Semantics, Workspace};
 
+/// Fewer environments than this are pushed on the calling thread: handing them to the pool
+/// costs more than it saves.
+const PARALLEL_ENVS: usize = 64;
+
 thread_local! {
     static WS: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
 }
@@ -118,15 +122,24 @@ impl RollingMonitor {
                 prog.eval(&view, 1, sem, ws, |f, vals| orow[f] = vals[0]);
             });
         };
-        crate::pool::pool()?.install(|| {
+        if self.envs < PARALLEL_ENVS {
             self.buf
-                .par_chunks_mut(env_buf)
-                .zip(self.head.par_iter_mut().zip(self.count.par_iter_mut()))
-                .zip(margins.par_chunks(np.max(1)))
-                .zip(out.par_chunks_mut(nf.max(1)))
-                .with_min_len(64)
+                .chunks_mut(env_buf)
+                .zip(self.head.iter_mut().zip(self.count.iter_mut()))
+                .zip(margins.chunks(np.max(1)))
+                .zip(out.chunks_mut(nf.max(1)))
                 .for_each(job);
-        });
+        } else {
+            crate::pool::pool()?.install(|| {
+                self.buf
+                    .par_chunks_mut(env_buf)
+                    .zip(self.head.par_iter_mut().zip(self.count.par_iter_mut()))
+                    .zip(margins.par_chunks(np.max(1)))
+                    .zip(out.par_chunks_mut(nf.max(1)))
+                    .with_min_len(PARALLEL_ENVS / 2)
+                    .for_each(job);
+            });
+        }
         Ok(out)
     }
 

@@ -171,6 +171,9 @@ impl EnvState {
     }
 }
 
+/// Fewer environments than this are stepped on the calling thread.
+const PARALLEL_ENVS: usize = 512;
+
 thread_local! {
     static WS: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
 }
@@ -241,18 +244,27 @@ impl PrefixMonitor {
         let backbone = &self.backbone;
         let k = backbone.num_stages() as f64;
         let mut out = vec![0.0; b];
-        crate::pool::pool()?.install(|| {
+        let job = |((env, row), reward): ((&mut EnvState, &[f64]), &mut f64)| {
+            let before = env.reached;
+            WS.with(|cell| advance(backbone, env, row, &mut cell.borrow_mut()));
+            *reward = (env.reached - before) as f64 / k;
+        };
+        if self.envs.len() < PARALLEL_ENVS {
             self.envs
-                .par_iter_mut()
-                .zip(margins.par_chunks(np.max(1)))
-                .zip(out.par_iter_mut())
-                .with_min_len(256)
-                .for_each(|((env, row), reward)| {
-                    let before = env.reached;
-                    WS.with(|cell| advance(backbone, env, row, &mut cell.borrow_mut()));
-                    *reward = (env.reached - before) as f64 / k;
-                });
-        });
+                .iter_mut()
+                .zip(margins.chunks(np.max(1)))
+                .zip(out.iter_mut())
+                .for_each(job);
+        } else {
+            crate::pool::pool()?.install(|| {
+                self.envs
+                    .par_iter_mut()
+                    .zip(margins.par_chunks(np.max(1)))
+                    .zip(out.par_iter_mut())
+                    .with_min_len(PARALLEL_ENVS / 2)
+                    .for_each(job);
+            });
+        }
         Ok(out)
     }
 

@@ -13,9 +13,9 @@ use crate::smooth::SoftMax;
 
 
 /// An associative reduction with an identity element.
-pub trait Reduction {
+pub trait Reduction: Sync {
     /// The running state.
-    type State: Copy;
+    type State: Copy + Send + Sync;
     /// The state of the empty window.
     fn identity(&self) -> Self::State;
     /// The state of one sample.
@@ -180,10 +180,7 @@ fn for_outputs<T: Send>(par: bool, out: &mut [T], w: usize, job: impl Fn(usize, 
 /// Writes `out[u] = finish(⊕ c[u+a ..= min(u+b, c.len()-1)])` for `u in 0..out.len()`.
 ///
 /// Requires `a <= b`. Positions past the end of `c` are clipped away (finite-trace semantics).
-pub fn sliding<R: Reduction + Sync>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f64], scratch: &mut Scratch<R::State>)
-where
-    R::State: Send + Sync,
-{
+pub fn sliding<R: Reduction>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f64], scratch: &mut Scratch<R::State>) {
     let n = out.len();
     let len = c.len();
     if a >= len || n == 0 {

@@ -212,7 +212,9 @@ def atom_text(node: Tree) -> str:
     return f"{name}({','.join(str(a) for a in args)})"
 
 
-def _tree_and_params(formula: FormulaLike, params: Mapping[str, int] | None) -> tuple[Tree, dict[str, int]]:
+def _tree_and_params(
+    formula: FormulaLike, params: Mapping[str, int] | None
+) -> tuple[Tree, dict[str, int]]:
     if isinstance(formula, tuple):
         tree, bound = formula, {}
     elif callable(getattr(formula, "tree", None)):
@@ -339,7 +341,9 @@ def robustness(
     ``beta_bool`` and ``beta_temporal`` (paper Sec. 4.5).
     """
     tree, bound = _tree_and_params(formula, params)
-    evaluator = _Evaluator(_margins(x, predicates), _columns(predicates), bound, _reductions(semantics))
+    evaluator = _Evaluator(
+        _margins(x, predicates), _columns(predicates), bound, _reductions(semantics)
+    )
     return evaluator.signal(tree)
 
 
@@ -413,7 +417,9 @@ def _is_temporal_free(node: Tree) -> bool:
         return _is_temporal_free(_child(node, 1))
     if kind in ("and", "or"):
         operands = node[1]
-        return isinstance(operands, tuple) and all(_is_temporal_free(_as_tree(op)) for op in operands)
+        return isinstance(operands, tuple) and all(
+            _is_temporal_free(_as_tree(op)) for op in operands
+        )
     if kind == "implies":
         return _is_temporal_free(_child(node, 1)) and _is_temporal_free(_child(node, 2))
     return False
@@ -506,7 +512,8 @@ def prefix_stages(
     holds = np.array(
         [
             [
-                _Evaluator(margins[s : s + 1], columns, bound, _HARD).signal(stage.condition)[0] >= 0.0
+                _Evaluator(margins[s : s + 1], columns, bound, _HARD).signal(stage.condition)[0]
+                >= 0.0
                 for stage in stages
             ]
             for s in range(margins.shape[0])

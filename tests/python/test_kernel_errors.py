@@ -71,7 +71,7 @@ def test_negative_or_non_integer_parameter_is_named() -> None:
     with pytest.raises(ValueError, match=r"'H'|\"H\""):
         v2s.parse("F_[0,H](a)", params={"H": -1})
     with pytest.raises(TypeError, match=r"'H'|\"H\""):
-        v2s.parse("F_[0,H](a)", params={"H": 2.5})
+        v2s.parse("F_[0,H](a)", params={"H": 2.5})  # type: ignore[dict-item]
 
 
 def test_unbound_symbol_is_named() -> None:
@@ -92,7 +92,9 @@ def test_unknown_predicate_is_named() -> None:
     with pytest.raises(KeyError, match="zzz"):
         v2s.Bank(["a AND zzz"], predicates=["a", "b"])
     with pytest.raises(KeyError, match="Near\\(e,o\\)"):
-        v2s.PrefixMonitor.from_formula(v2s.parse("F_[0,3](Near(e,o))"), num_envs=1, predicates=["a"])
+        v2s.PrefixMonitor.from_formula(
+            v2s.parse("F_[0,3](Near(e,o))"), num_envs=1, predicates=["a"]
+        )
 
 
 def test_duplicate_predicate_column_is_named() -> None:
@@ -116,11 +118,11 @@ def test_predicate_count_mismatch_is_named(bank: v2s.Bank, shape: tuple[int, ...
 
 def test_non_float_input_is_a_type_error(bank: v2s.Bank) -> None:
     with pytest.raises(TypeError, match="int64"):
-        bank.robustness(np.zeros((3, 2), dtype=np.int64))
+        bank.robustness(np.zeros((3, 2), dtype=np.int64))  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="margins"):
-        bank.robustness([[0.0, 0.0]])
+        bank.robustness([[0.0, 0.0]])  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="z"):
-        v2s.smin_sp(np.ones(3, dtype=np.int32), 1.0)
+        v2s.smin_sp(np.ones(3, dtype=np.int32), 1.0)  # type: ignore[arg-type]
 
 
 def test_monitor_push_shape_is_named(bank: v2s.Bank) -> None:
@@ -210,7 +212,7 @@ def test_bad_semantics_is_named(bank: v2s.Bank) -> None:
     with pytest.raises(ValueError, match="soft"):
         bank.robustness(np.zeros((3, 2)), semantics="soft")
     with pytest.raises(TypeError, match="semantics"):
-        bank.robustness(np.zeros((3, 2)), semantics=3)
+        bank.robustness(np.zeros((3, 2)), semantics=3)  # type: ignore[arg-type]
 
 
 def test_out_of_range_axis_is_named() -> None:
@@ -240,7 +242,7 @@ def test_non_backbone_formula_is_named() -> None:
 
 def test_bank_formula_of_wrong_type_is_named() -> None:
     with pytest.raises(TypeError, match="formula 1"):
-        v2s.Bank(["a", 3])
+        v2s.Bank(["a", 3])  # type: ignore[list-item]
 
 
 # --- sizes too large to allocate: refused, not a panic or an abort ----------------------------

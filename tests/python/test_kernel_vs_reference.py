@@ -48,14 +48,18 @@ def assert_matches(kernel: np.ndarray, expected: np.ndarray) -> None:
 
 
 def reference_bank(
-    trees: Sequence[Tree], x: np.ndarray, predicates: Sequence[str], semantics: ref.SemanticsLike
+    trees: Sequence[Tree], x: np.ndarray, predicates: Sequence[str], semantics: str | v2s.Boltzmann
 ) -> np.ndarray:
     """[T, F] from the reference, one column per formula."""
     return np.stack([ref.robustness(t, x, predicates, semantics) for t in trees], axis=-1)
 
 
 def reference_rolling(
-    trees: Sequence[Tree], x: np.ndarray, predicates: Sequence[str], window: int, semantics: ref.SemanticsLike
+    trees: Sequence[Tree],
+    x: np.ndarray,
+    predicates: Sequence[str],
+    window: int,
+    semantics: str | v2s.Boltzmann,
 ) -> np.ndarray:
     return np.stack([ref.rolling(t, x, predicates, window, semantics) for t in trees], axis=-1)
 
@@ -67,7 +71,11 @@ def bank_and_trace(
     trees = draw(st.lists(TREES, min_size=1, max_size=3))
     bank = v2s.Bank([v2st.render(t) for t in trees])
     steps = draw(st.integers(1, max_steps))
-    shape = (draw(st.integers(1, 3)), steps, len(bank.predicates)) if batch else (steps, len(bank.predicates))
+    shape = (
+        (draw(st.integers(1, 3)), steps, len(bank.predicates))
+        if batch
+        else (steps, len(bank.predicates))
+    )
     x = draw(v2st.margin_arrays(shape, allow_infinity=allow_infinity))
     return trees, bank, x
 
@@ -109,9 +117,13 @@ def test_parse_precedence_and_layout(text: str, tree: Tree) -> None:
 
 
 @settings(max_examples=80, deadline=None)
-@given(case=v2st.formula_cases(), x=v2st.margin_arrays((7, 5), allow_infinity=True), semantics=SEMANTICS)
+@given(
+    case=v2st.formula_cases(),
+    x=v2st.margin_arrays((7, 5), allow_infinity=True),
+    semantics=SEMANTICS,
+)
 def test_symbolic_bounds_evaluate_like_their_values(
-    case: v2st.FormulaCase, x: np.ndarray, semantics: ref.SemanticsLike
+    case: v2st.FormulaCase, x: np.ndarray, semantics: str | v2s.Boltzmann
 ) -> None:
     f = v2s.parse(case.text, params=case.params)
     assert f.params == case.params
@@ -131,7 +143,7 @@ def test_symbolic_bounds_evaluate_like_their_values(
 @settings(max_examples=200, deadline=None)
 @given(case=bank_and_trace(), semantics=SEMANTICS)
 def test_robustness_2d_matches_reference(
-    case: tuple[list[Tree], v2s.Bank, np.ndarray], semantics: ref.SemanticsLike
+    case: tuple[list[Tree], v2s.Bank, np.ndarray], semantics: str | v2s.Boltzmann
 ) -> None:
     trees, bank, x = case
     out = bank.robustness(x, semantics=semantics)
@@ -141,7 +153,7 @@ def test_robustness_2d_matches_reference(
 @settings(max_examples=60, deadline=None)
 @given(case=bank_and_trace(batch=True), semantics=SEMANTICS)
 def test_robustness_3d_matches_reference_per_env(
-    case: tuple[list[Tree], v2s.Bank, np.ndarray], semantics: ref.SemanticsLike
+    case: tuple[list[Tree], v2s.Bank, np.ndarray], semantics: str | v2s.Boltzmann
 ) -> None:
     trees, bank, x = case
     out = bank.robustness(x, semantics=semantics)
@@ -165,7 +177,7 @@ def test_explicit_predicate_order_is_the_column_order(tree: Tree, data: st.DataO
 @settings(max_examples=150, deadline=None)
 @given(case=bank_and_trace(max_steps=14), window=st.integers(0, 8), semantics=SEMANTICS)
 def test_rolling_2d_matches_reference(
-    case: tuple[list[Tree], v2s.Bank, np.ndarray], window: int, semantics: ref.SemanticsLike
+    case: tuple[list[Tree], v2s.Bank, np.ndarray], window: int, semantics: str | v2s.Boltzmann
 ) -> None:
     trees, bank, x = case
     out = bank.rolling(x, window=window, semantics=semantics)
@@ -175,11 +187,13 @@ def test_rolling_2d_matches_reference(
 @settings(max_examples=40, deadline=None)
 @given(case=bank_and_trace(batch=True, max_steps=10), window=st.integers(0, 6), semantics=SEMANTICS)
 def test_rolling_3d_matches_reference_per_env(
-    case: tuple[list[Tree], v2s.Bank, np.ndarray], window: int, semantics: ref.SemanticsLike
+    case: tuple[list[Tree], v2s.Bank, np.ndarray], window: int, semantics: str | v2s.Boltzmann
 ) -> None:
     trees, bank, x = case
     out = bank.rolling(x, window=window, semantics=semantics)
-    expected = np.stack([reference_rolling(trees, env, bank.predicates, window, semantics) for env in x])
+    expected = np.stack(
+        [reference_rolling(trees, env, bank.predicates, window, semantics) for env in x]
+    )
     assert_matches(out, expected)
 
 
@@ -197,7 +211,7 @@ X = np.array(
 )
 
 
-def kernel(text: str, x: np.ndarray = X, semantics: ref.SemanticsLike = "hard") -> np.ndarray:
+def kernel(text: str, x: np.ndarray = X, semantics: str | v2s.Boltzmann = "hard") -> np.ndarray:
     out: np.ndarray = v2s.Bank([text], predicates=PREDS).robustness(x, semantics=semantics)[:, 0]
     return out
 
@@ -306,17 +320,29 @@ def test_large_margins_with_sharp_beta_give_no_overflow() -> None:
     trees = [f.tree() for f in bank.formulas]
     assert_matches(out, reference_bank(trees, x, PREDS, semantics))
     assert_matches(
-        bank.rolling(x, window=7, semantics=semantics), reference_rolling(trees, x, PREDS, 7, semantics)
+        bank.rolling(x, window=7, semantics=semantics),
+        reference_rolling(trees, x, PREDS, 7, semantics),
     )
 
 
 def test_infinite_margins_give_no_nan() -> None:
-    x = np.array([[math.inf, -math.inf, 1.0], [-math.inf, math.inf, -1.0], [math.inf, math.inf, 0.0]])
-    texts = ["a AND b", "a OR c", "a -> b", "F_[0,2](a AND c)", "G_[0,1](b OR NOT a)", "F_[1,2](G_[0,1](a))"]
+    x = np.array(
+        [[math.inf, -math.inf, 1.0], [-math.inf, math.inf, -1.0], [math.inf, math.inf, 0.0]]
+    )
+    texts = [
+        "a AND b",
+        "a OR c",
+        "a -> b",
+        "F_[0,2](a AND c)",
+        "G_[0,1](b OR NOT a)",
+        "F_[1,2](G_[0,1](a))",
+    ]
     bank = v2s.Bank(texts, predicates=PREDS)
     trees = [f.tree() for f in bank.formulas]
     for semantics in ("hard", v2s.Boltzmann(beta=1.0), v2s.Boltzmann(beta=100.0)):
-        assert_matches(bank.robustness(x, semantics=semantics), reference_bank(trees, x, PREDS, semantics))
+        assert_matches(
+            bank.robustness(x, semantics=semantics), reference_bank(trees, x, PREDS, semantics)
+        )
 
 
 def test_float32_input_is_computed_in_float64() -> None:
@@ -326,7 +352,9 @@ def test_float32_input_is_computed_in_float64() -> None:
     for semantics in ("hard", v2s.Boltzmann(beta=3.0)):
         out = bank.robustness(x32, semantics=semantics)
         assert out.dtype == np.float64
-        np.testing.assert_array_equal(out, bank.robustness(x32.astype(np.float64), semantics=semantics))
+        np.testing.assert_array_equal(
+            out, bank.robustness(x32.astype(np.float64), semantics=semantics)
+        )
         rolled = bank.rolling(x32, window=5, semantics=semantics)
         np.testing.assert_array_equal(
             rolled, bank.rolling(x32.astype(np.float64), window=5, semantics=semantics)
@@ -369,9 +397,12 @@ def test_shared_subformulas_across_a_bank_are_evaluated_per_use() -> None:
     bank = v2s.Bank(texts, predicates=PREDS)
     trees = [f.tree() for f in bank.formulas]
     for semantics in ("hard", v2s.Boltzmann(beta=2.0)):
-        assert_matches(bank.robustness(x, semantics=semantics), reference_bank(trees, x, PREDS, semantics))
         assert_matches(
-            bank.rolling(x, window=6, semantics=semantics), reference_rolling(trees, x, PREDS, 6, semantics)
+            bank.robustness(x, semantics=semantics), reference_bank(trees, x, PREDS, semantics)
+        )
+        assert_matches(
+            bank.rolling(x, window=6, semantics=semantics),
+            reference_rolling(trees, x, PREDS, 6, semantics),
         )
 
 
@@ -383,4 +414,6 @@ def test_long_trace_matches_reference() -> None:
     bank = v2s.Bank(texts, predicates=PREDS)
     trees = [f.tree() for f in bank.formulas]
     for semantics in ("hard", v2s.Boltzmann(beta=5.0)):
-        assert_matches(bank.robustness(x, semantics=semantics), reference_bank(trees, x, PREDS, semantics))
+        assert_matches(
+            bank.robustness(x, semantics=semantics), reference_bank(trees, x, PREDS, semantics)
+        )

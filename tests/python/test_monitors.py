@@ -29,18 +29,26 @@ SEMANTICS = st.one_of(
 
 @st.composite
 def streams(
-    draw: st.DrawFn, num_preds: int, max_envs: int = 3, max_steps: int = 24, allow_infinity: bool = True
+    draw: st.DrawFn,
+    num_preds: int,
+    max_envs: int = 3,
+    max_steps: int = 24,
+    allow_infinity: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A stream of margins [S, B, P] and a reset mask [S, B] applied before each step."""
     envs = draw(st.integers(1, max_envs))
     steps = draw(st.integers(1, max_steps))
     margins = draw(v2st.margin_arrays((steps, envs, num_preds), allow_infinity=allow_infinity))
     rarely = st.sampled_from([False, False, False, True])
-    resets = draw(st.lists(st.lists(rarely, min_size=envs, max_size=envs), min_size=steps, max_size=steps))
+    resets = draw(
+        st.lists(st.lists(rarely, min_size=envs, max_size=envs), min_size=steps, max_size=steps)
+    )
     return margins, np.array(resets, dtype=bool).reshape(steps, envs)
 
 
-def segments_since_reset(margins: np.ndarray, resets: np.ndarray, env: int, step: int) -> np.ndarray:
+def segments_since_reset(
+    margins: np.ndarray, resets: np.ndarray, env: int, step: int
+) -> np.ndarray:
     """The samples env ``env`` has seen since its last reset, up to and including ``step``."""
     start = 0
     for s in range(step + 1):
@@ -60,7 +68,7 @@ def segments_since_reset(margins: np.ndarray, resets: np.ndarray, env: int, step
     data=st.data(),
 )
 def test_rolling_monitor_matches_reference_across_resets(
-    trees: list[Tree], window: int, semantics: ref.SemanticsLike, data: st.DataObject
+    trees: list[Tree], window: int, semantics: str | v2s.Boltzmann, data: st.DataObject
 ) -> None:
     bank = v2s.Bank([v2st.render(t) for t in trees])
     margins, resets = data.draw(streams(len(bank.predicates)))
@@ -87,7 +95,7 @@ def test_rolling_monitor_matches_reference_across_resets(
     data=st.data(),
 )
 def test_rolling_monitor_equals_bank_rolling_on_the_same_stream(
-    trees: list[Tree], window: int, semantics: ref.SemanticsLike, data: st.DataObject
+    trees: list[Tree], window: int, semantics: str | v2s.Boltzmann, data: st.DataObject
 ) -> None:
     bank = v2s.Bank([v2st.render(t) for t in trees])
     envs = data.draw(st.integers(1, 4))
@@ -107,7 +115,9 @@ def test_rolling_monitor_ring_buffer_wraps_many_times() -> None:
         pushed = np.stack([monitor.push(x[:, t]) for t in range(200)], axis=1)
         np.testing.assert_array_equal(pushed, bank.rolling(x, window=window))
         tree = bank.formulas[1].tree()
-        np.testing.assert_array_equal(pushed[2, :, 1], ref.rolling(tree, x[2], bank.predicates, window))
+        np.testing.assert_array_equal(
+            pushed[2, :, 1], ref.rolling(tree, x[2], bank.predicates, window)
+        )
 
 
 def test_rolling_monitor_reset_all_and_masked() -> None:
@@ -133,7 +143,9 @@ def test_rolling_monitor_accepts_float32_and_non_contiguous_rows() -> None:
     wide = np.zeros((12, 4, 4))
     wide[:, :, ::2] = x
     x32 = x.astype(np.float32)
-    contiguous, f32, strided, transposed = (v2s.RollingMonitor(bank, num_envs=4, window=5) for _ in range(4))
+    contiguous, f32, strided, transposed = (
+        v2s.RollingMonitor(bank, num_envs=4, window=5) for _ in range(4)
+    )
     pushed_f32 = []
     for t in range(12):
         expected = contiguous.push(x[t])
@@ -212,7 +224,9 @@ def test_prefix_golden_missed_window() -> None:
 
 
 def test_prefix_golden_later_witness() -> None:
-    stages, rewards = run_prefix("F_[0,4](a AND F_[0,1](b))", [1, -1, -1, 1, -1, -1], [-1, -1, -1, -1, 1, -1])
+    stages, rewards = run_prefix(
+        "F_[0,4](a AND F_[0,1](b))", [1, -1, -1, 1, -1, -1], [-1, -1, -1, -1, 1, -1]
+    )
     assert stages == [1, 1, 1, 1, 2, 2]
     assert rewards == [0.5, 0, 0, 0, 0.5, 0]
 
@@ -224,7 +238,9 @@ def test_prefix_golden_same_step() -> None:
 
 
 def test_prefix_golden_lower_bounds() -> None:
-    stages, _ = run_prefix("F_[0,3](a AND F_[2,3](b))", [1, -1, -1, -1, -1, -1], [1, 1, -1, 1, -1, -1])
+    stages, _ = run_prefix(
+        "F_[0,3](a AND F_[2,3](b))", [1, -1, -1, -1, -1, -1], [1, 1, -1, 1, -1, -1]
+    )
     assert stages == [1, 1, 1, 2, 2, 2]
     stages, rewards = run_prefix("F_[2,4](a)", [1, 1, -1, 1, 1, 1], [0] * 6)
     assert stages == [0, 0, 0, 1, 1, 1]
@@ -242,7 +258,9 @@ def test_prefix_golden_lower_bound_needs_an_older_witness() -> None:
 
 def test_prefix_golden_terminal_hold() -> None:
     a = [1, -1, -1, -1, -1, -1, -1, -1]
-    stages, rewards = run_prefix("F_[0,3](a AND F_[0,2](G_[0,2](b)))", a, [-1, 1, 1, 1, -1, -1, -1, -1])
+    stages, rewards = run_prefix(
+        "F_[0,3](a AND F_[0,2](G_[0,2](b)))", a, [-1, 1, 1, 1, -1, -1, -1, -1]
+    )
     assert stages == [1, 1, 1, 2, 2, 2, 2, 2]
     assert rewards == [0.5, 0, 0, 0.5, 0, 0, 0, 0]
     stages, _ = run_prefix("F_[0,3](a AND F_[0,2](G_[0,2](b)))", a, [-1, -1, -1, 1, 1, 1, 1, 1])

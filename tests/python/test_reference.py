@@ -149,7 +149,9 @@ def test_rolling_evaluates_at_first_sample_of_trailing_window() -> None:
 def test_rolling_with_lower_bound_clips_at_current_step() -> None:
     # window 2, G_[1,1] a = a at (first + 1) if that is <= t:
     # t0: [a0] -> empty -> +inf; t1: a1=-2; t2: a1=-2; t3: window a1..a3 -> a2=3; t4: a2..a4 -> a3=0
-    np.testing.assert_array_equal(ref.rolling(("G", 1, 1, A), X, PREDS, window=2), [INF, -2, -2, 3, 0])
+    np.testing.assert_array_equal(
+        ref.rolling(("G", 1, 1, A), X, PREDS, window=2), [INF, -2, -2, 3, 0]
+    )
 
 
 def test_rolling_window_zero_sees_one_sample() -> None:
@@ -368,7 +370,9 @@ def test_prefix_rejects_non_backbone_shapes() -> None:
     with pytest.raises(ValueError, match="stage 1"):
         ref.prefix_stages(("F", 0, 3, ("or", (A, ("F", 0, 1, B)))), X, PREDS)
     with pytest.raises(ValueError, match="stage 2"):
-        ref.prefix_stages(("F", 0, 3, ("and", (A, ("F", 0, 1, ("or", (B, ("F", 0, 1, A))))))), X, PREDS)
+        ref.prefix_stages(
+            ("F", 0, 3, ("and", (A, ("F", 0, 1, ("or", (B, ("F", 0, 1, A))))))), X, PREDS
+        )
     with pytest.raises(ValueError, match="'G' node at the top"):
         ref.prefix_stages(("G", 0, 3, A), X, PREDS)
 
@@ -434,7 +438,9 @@ def test_dualities_hold_exactly(tree: Tree, x: np.ndarray, semantics: ref.Semant
         return ref.robustness(t, x, PREDS, semantics)
 
     np.testing.assert_array_equal(rho(("G", 1, 3, tree)), -rho(("F", 1, 3, ("not", tree))))
-    np.testing.assert_array_equal(rho(("not", ("and", (tree, B)))), rho(("or", (("not", tree), ("not", B)))))
+    np.testing.assert_array_equal(
+        rho(("not", ("and", (tree, B)))), rho(("or", (("not", tree), ("not", B))))
+    )
     np.testing.assert_array_equal(rho(("implies", tree, A)), rho(("or", (("not", tree), A))))
 
 

@@ -35,7 +35,9 @@ def assert_same(kernel: np.ndarray, expected: np.ndarray) -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(
-    z=v2st.margin_arrays(array_shapes(min_dims=1, max_dims=3, min_side=1, max_side=5), allow_infinity=True),
+    z=v2st.margin_arrays(
+        array_shapes(min_dims=1, max_dims=3, min_side=1, max_side=5), allow_infinity=True
+    ),
     beta=st.one_of(st.floats(0.01, 200.0), st.sampled_from([1e-3, 1.0, 1e3])),
     data=st.data(),
 )
@@ -107,7 +109,9 @@ TREES = v2st.formula_trees(max_leaves=6, max_bound=5)
 def bank_and_trace(draw: st.DrawFn) -> tuple[list[Tree], v2s.Bank, np.ndarray]:
     trees = draw(st.lists(TREES, min_size=1, max_size=3))
     bank = v2s.Bank([v2st.render(t) for t in trees])
-    x = draw(v2st.margin_arrays((draw(st.integers(1, 12)), len(bank.predicates)), allow_infinity=True))
+    x = draw(
+        v2st.margin_arrays((draw(st.integers(1, 12)), len(bank.predicates)), allow_infinity=True)
+    )
     return trees, bank, x
 
 
@@ -119,7 +123,10 @@ def bank_and_trace(draw: st.DrawFn) -> tuple[list[Tree], v2s.Bank, np.ndarray]:
     window=st.integers(0, 6),
 )
 def test_smooth_semantics_preserve_the_sign_of_every_output(
-    case: tuple[list[Tree], v2s.Bank, np.ndarray], beta_bool: float, beta_temporal: float, window: int
+    case: tuple[list[Tree], v2s.Bank, np.ndarray],
+    beta_bool: float,
+    beta_temporal: float,
+    window: int,
 ) -> None:
     _, bank, x = case
     semantics = v2s.Boltzmann(beta=1.0, beta_bool=beta_bool, beta_temporal=beta_temporal)
@@ -153,7 +160,9 @@ def test_one_beta_sets_both_and_overrides_split_them() -> None:
     # a AND b is exact at each sample (equal operands), so only beta_temporal matters:
     # F over (1, 2) with beta ln 4: weights 4, 16 -> (4 + 32) / 20 = 1.8
     x = np.array([[1.0, 1.0], [2.0, 2.0]])
-    out = bank.robustness(x, semantics=v2s.Boltzmann(beta=1.0, beta_bool=50.0, beta_temporal=math.log(4.0)))
+    out = bank.robustness(
+        x, semantics=v2s.Boltzmann(beta=1.0, beta_bool=50.0, beta_temporal=math.log(4.0))
+    )
     np.testing.assert_allclose(out[:, 0], [1.8, 2.0], rtol=1e-14)
     # and only beta_bool matters for a AND b at one sample (1, 2) with ln 2: 4/3
     out = v2s.Bank(["a AND b"]).robustness(

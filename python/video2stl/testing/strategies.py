@@ -49,7 +49,7 @@ def atom_nodes(atoms: Sequence[Tree] = DEFAULT_ATOMS) -> st.SearchStrategy[Tree]
 
 
 def predicates_of(tree: Tree) -> list[str]:
-    """Canonical atom texts of ``tree`` in first-appearance order (what ``Formula.predicates`` gives)."""
+    """Canonical atom texts of ``tree`` in first-appearance order, as ``Formula.predicates``."""
     found: list[str] = []
 
     def visit(node: Tree) -> None:
@@ -101,12 +101,12 @@ def formula_trees(
     """
 
     def extend(children: st.SearchStrategy[Tree]) -> st.SearchStrategy[Tree]:
-        temporal = st.tuples(st.sampled_from(("F", "G")), _interval(max_bound, allow_lower), children).map(
-            lambda parts: (parts[0], parts[1][0], parts[1][1], parts[2])
-        )
-        chains = st.tuples(st.sampled_from(("and", "or")), st.lists(children, min_size=2, max_size=3)).map(
-            lambda parts: (parts[0], tuple(parts[1]))
-        )
+        temporal = st.tuples(
+            st.sampled_from(("F", "G")), _interval(max_bound, allow_lower), children
+        ).map(lambda parts: (parts[0], parts[1][0], parts[1][1], parts[2]))
+        chains = st.tuples(
+            st.sampled_from(("and", "or")), st.lists(children, min_size=2, max_size=3)
+        ).map(lambda parts: (parts[0], tuple(parts[1])))
         return st.one_of(
             temporal,
             chains,
