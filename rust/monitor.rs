@@ -19,6 +19,9 @@ thread_local! {
     static WS: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
 }
 
+/// One environment's share of a push: its ring buffer, head and count, input row, output row.
+type PushItem<'a> = (((&'a mut [f64], (&'a mut usize, &'a mut usize)), &'a [f64]), &'a mut [f64]);
+
 /// A batched trailing-window monitor over a compiled bank.
 pub struct RollingMonitor {
     prog: Program,
@@ -102,7 +105,7 @@ impl RollingMonitor {
         let mut out = vec![0.0; self.envs * nf];
         let (cap, prog, sem) = (self.cap, &self.prog, self.sem);
         let env_buf = (np * 2 * cap).max(1);
-        let job = |(((buf, (head, count)), row), orow): (((&mut [f64], (&mut usize, &mut usize)), &[f64]), &mut [f64])| {
+        let job = |(((buf, (head, count)), row), orow): PushItem<'_>| {
             let i = *head;
             for (p, &v) in row.iter().enumerate() {
                 buf[p * 2 * cap + i] = v;

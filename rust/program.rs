@@ -230,33 +230,20 @@ impl Program {
                     }
                 }
             }
-            (Instr::And(cs), Semantics::Smooth { beta_bool, .. }) => {
+            (Instr::And(cs) | Instr::Or(cs), Semantics::Smooth { beta_bool, .. }) => {
+                // AND is -smax_sp(-operands): one sign flip on the way in and out.
+                let sign = if matches!(self.instrs[i], Instr::And(_)) { -1.0 } else { 1.0 };
                 if let [l, r] = cs.as_slice() {
                     let (x, y) = (self.operand(*l, cols, &ws.bufs), self.operand(*r, cols, &ws.bufs));
                     for ((o, &p), &q) in out.iter_mut().zip(x).zip(y) {
-                        *o = -smax2(-p, -q, beta_bool);
+                        *o = sign * smax2(sign * p, sign * q, beta_bool);
                     }
                 } else {
                     for (u, o) in out.iter_mut().enumerate() {
                         let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
-                            acc.merge(SoftMax::single(-self.operand(c, cols, &ws.bufs)[u]), beta_bool)
+                            acc.merge(SoftMax::single(sign * self.operand(c, cols, &ws.bufs)[u]), beta_bool)
                         });
-                        *o = -s.value();
-                    }
-                }
-            }
-            (Instr::Or(cs), Semantics::Smooth { beta_bool, .. }) => {
-                if let [l, r] = cs.as_slice() {
-                    let (x, y) = (self.operand(*l, cols, &ws.bufs), self.operand(*r, cols, &ws.bufs));
-                    for ((o, &p), &q) in out.iter_mut().zip(x).zip(y) {
-                        *o = smax2(p, q, beta_bool);
-                    }
-                } else {
-                    for (u, o) in out.iter_mut().enumerate() {
-                        let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
-                            acc.merge(SoftMax::single(self.operand(c, cols, &ws.bufs)[u]), beta_bool)
-                        });
-                        *o = s.value();
+                        *o = sign * s.value();
                     }
                 }
             }

@@ -207,6 +207,9 @@ fn formula_arg(py: Python<'_>, obj: &Bound<'_, PyAny>, params: &BTreeMap<String,
     )))
 }
 
+/// What `Formula.__reduce__` returns: `parse` and its arguments.
+type Reduced<'py> = (Bound<'py, PyAny>, (String, BTreeMap<String, u64>));
+
 /// A parsed STL formula.
 #[pyclass(name = "Formula", module = "video2stl._core", frozen, eq, hash)]
 #[derive(Clone, PartialEq, Eq, Hash)]
@@ -267,7 +270,7 @@ impl PyFormula {
         }
     }
 
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, BTreeMap<String, u64>))> {
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
         let parse = py.import("video2stl._core")?.getattr("parse")?;
         Ok((parse, (self.inner.to_string(), self.inner.params())))
     }

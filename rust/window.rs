@@ -1,7 +1,7 @@
 //! Sliding-window reductions for bounded temporal operators with finite-trace clipping.
 //!
-//! `out[u] = ⊕ c[u+a ..= min(u+b, len-1)]`, the empty window giving the identity. The van
-//! Herk/Gil–Werman scheme computes every window with three combinations per sample, whatever
+//! `out[u] = ⊕ c[u+a ..= min(u+b, len-1)]`, the empty window giving the identity. A handful of
+//! outputs is reduced directly; otherwise the van Herk/Gil–Werman scheme computes every window with three combinations per sample, whatever
 //! the window length: block-wise prefix and suffix reductions over blocks of the window's
 //! length, then one combination of a suffix and a prefix per output. It needs only
 //! associativity (no inverse, no idempotence), so the same code serves the hard `max`/`min`
@@ -197,9 +197,13 @@ pub fn sliding<R: Reduction>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f6
             r.identity()
         }
     };
-    if w == 1 {
+    if n.saturating_mul(w) <= 3 * (n + w) {
         for (u, o) in out.iter_mut().enumerate() {
-            *o = r.finish(y(u));
+            let mut acc = y(u);
+            for j in u + 1..u + w {
+                acc = r.combine(acc, y(j));
+            }
+            *o = r.finish(acc);
         }
         return;
     }
@@ -210,11 +214,10 @@ pub fn sliding<R: Reduction>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f6
     suffix.resize(m, r.identity());
     for_blocks(par, prefix, suffix, w, |k, pre, suf| {
         let bs = k * w;
-        let mut acc = y(bs);
-        pre[0] = acc;
-        for j in 1..pre.len() {
+        let mut acc = r.identity();
+        for (j, p) in pre.iter_mut().enumerate() {
             acc = r.combine(acc, y(bs + j));
-            pre[j] = acc;
+            *p = acc;
         }
         let last = suf.len() - 1;
         let mut acc = y(bs + last);
@@ -265,7 +268,7 @@ const MAX_SHIFT: f64 = 300.0;
 
 #[inline]
 fn weight(beta: f64, v: f64, r: f64) -> [f64; 4] {
-    if v == f64::NEG_INFINITY || v == f64::INFINITY || r == f64::NEG_INFINITY {
+    if v.is_infinite() || r == f64::NEG_INFINITY {
         return [0.0; 4];
     }
     let e = (beta * (v - r)).exp();
@@ -381,7 +384,8 @@ pub fn sliding_soft(beta: f64, negate: bool, c: &[f64], a: usize, b: usize, out:
                         r0.max(r1),
                     )
                 };
-                if !(beta * (r - hmax) <= MAX_SHIFT) {
+                let shift = beta * (r - hmax);
+                if shift.is_nan() || shift > MAX_SHIFT {
                     exact(u)
                 } else if hmax > 0.0 {
                     let v = sums[3] / sums[2];
