@@ -55,6 +55,8 @@ fn transpose(x: &[f64], time: usize, preds: usize, out: &mut Vec<f64>) {
     }
 }
 
+static PARALLEL_WS: std::sync::Mutex<Option<(Workspace, Vec<f64>)>> = std::sync::Mutex::new(None);
+
 thread_local! {
     static WS: std::cell::RefCell<(Workspace, Vec<f64>)> = std::cell::RefCell::new((Workspace::default(), Vec::new()));
 }
@@ -71,17 +73,23 @@ pub fn robustness(prog: &Program, x: &[f64], d: Dims, sem: Semantics) -> Result<
         return Ok(out);
     }
     if d.envs == 1 && d.time >= PARALLEL_TIME {
-        let mut ws = Workspace::parallel();
-        let mut cols = Vec::new();
-        transpose(x, d.time, d.preds, &mut cols);
+        // A shared parallel workspace keeps its (large) buffers between calls; a concurrent
+        // caller that finds it taken uses a fresh one.
+        let mut guard = PARALLEL_WS.try_lock().ok();
+        let mut fresh = None;
+        let (ws, cols) = match guard.as_deref_mut() {
+            Some(slot) => slot.get_or_insert_with(|| (Workspace::parallel(), Vec::new())),
+            None => fresh.insert((Workspace::parallel(), Vec::new())),
+        };
+        transpose(x, d.time, d.preds, cols);
         let view = Columns {
-            data: &cols,
+            data: cols,
             stride: d.time,
             offset: 0,
             len: d.time,
         };
         crate::pool::pool()?.install(|| {
-            prog.eval(&view, d.time, sem, &mut ws, |f, vals| {
+            prog.eval(&view, d.time, sem, ws, |f, vals| {
                 for (t, &v) in vals.iter().enumerate() {
                     out[t * nf + f] = v;
                 }
