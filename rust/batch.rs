@@ -8,6 +8,7 @@
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::incremental::{self, EnvRings, Plan, PushScratch};
 use crate::program::{Columns, Program, Semantics, Workspace};
 
 /// The shape of a batched signal buffer.
@@ -58,6 +59,7 @@ fn transpose(x: &[f64], time: usize, preds: usize, out: &mut Vec<f64>) {
 static PARALLEL_WS: std::sync::Mutex<Option<(Workspace, Vec<f64>)>> = std::sync::Mutex::new(None);
 
 thread_local! {
+    static ROLLING_SCRATCH: std::cell::RefCell<PushScratch> = std::cell::RefCell::new(PushScratch::default());
     static WS: std::cell::RefCell<(Workspace, Vec<f64>)> = std::cell::RefCell::new((Workspace::default(), Vec::new()));
 }
 
@@ -127,7 +129,8 @@ pub fn robustness(prog: &Program, x: &[f64], d: Dims, sem: Semantics) -> Result<
     Ok(out)
 }
 
-const TIME_BLOCK: usize = 512;
+/// Time steps per parallel block of [`rolling`] (at least four windows long).
+const ROLLING_BLOCK: usize = 2048;
 
 /// Inputs with fewer samples than this run on the calling thread: handing them to the pool
 /// costs more than it saves.
@@ -137,6 +140,11 @@ const SEQUENTIAL_SAMPLES: usize = 4096;
 const PARALLEL_TIME: usize = 1 << 14;
 
 /// Rolling-window robustness with local horizon `window` (`H`): `[B, T, P]` → `[B, T, F]`.
+///
+/// Streams each environment through the incremental engine of [`crate::monitor`], so the
+/// offline and online values are computed the same way. Time is cut into blocks that run in
+/// parallel; a block starting at `t0` first replays `x[t0 - H .. t0]`, which is all the history
+/// a trailing window of length `H` reads.
 pub fn rolling(prog: &Program, x: &[f64], d: Dims, window: usize, sem: Semantics) -> Result<Vec<f64>> {
     validate(prog, x, d)?;
     let nf = prog.num_outputs();
@@ -144,42 +152,43 @@ pub fn rolling(prog: &Program, x: &[f64], d: Dims, window: usize, sem: Semantics
     if d.time == 0 || nf == 0 {
         return Ok(out);
     }
+    let plan = Plan::new(prog, window);
+    let env_len = plan
+        .env_len()
+        .ok_or_else(|| Error::invalid("window", "small enough to allocate", window))?;
+    let block = ROLLING_BLOCK.max(window.saturating_mul(4));
     let env_in = d.time * d.preds;
     let job = |(e, blk, oblock): (usize, usize, &mut [f64])| {
-        let t0 = blk * TIME_BLOCK;
+        let t0 = blk * block;
         let s0 = t0.saturating_sub(window);
-        let t1 = (t0 + TIME_BLOCK).min(d.time);
-        let rows = &x[e * env_in + s0 * d.preds..e * env_in + t1 * d.preds];
-        WS.with(|cell| {
-            let (ws, cols) = &mut *cell.borrow_mut();
-            transpose(rows, t1 - s0, d.preds, cols);
-            for (dt, orow) in oblock.chunks_mut(nf).enumerate() {
-                let t = t0 + dt;
-                let s = t.saturating_sub(window);
-                let view = Columns {
-                    data: cols,
-                    stride: t1 - s0,
-                    offset: s - s0,
-                    len: t - s + 1,
+        let mut rings = vec![0.0; env_len];
+        let mut final_next = vec![0usize; plan.num_instrs()];
+        let mut count = 0usize;
+        let mut sink = vec![0.0; nf];
+        let xe = &x[e * env_in..(e + 1) * env_in];
+        ROLLING_SCRATCH.with(|cell| {
+            let scratch = &mut *cell.borrow_mut();
+            for (t, row) in xe.chunks_exact(d.preds).enumerate().take(t0 + oblock.len() / nf).skip(s0) {
+                let env = EnvRings {
+                    rings: &mut rings,
+                    final_next: &mut final_next,
+                    count: &mut count,
                 };
-                prog.eval(&view, 1, sem, ws, |f, vals| orow[f] = vals[0]);
+                let orow = if t >= t0 { &mut oblock[(t - t0) * nf..(t - t0 + 1) * nf] } else { &mut sink[..] };
+                incremental::push(prog, &plan, sem, env, row, orow, scratch);
             }
         });
     };
     if d.envs * d.time < SEQUENTIAL_SAMPLES {
         out.chunks_mut(d.time * nf)
             .enumerate()
-            .flat_map(|(e, oe)| oe.chunks_mut(TIME_BLOCK * nf).enumerate().map(move |(blk, ob)| (e, blk, ob)))
+            .flat_map(|(e, oe)| oe.chunks_mut(block * nf).enumerate().map(move |(blk, ob)| (e, blk, ob)))
             .for_each(job);
     } else {
         crate::pool::pool()?.install(|| {
             out.par_chunks_mut(d.time * nf)
                 .enumerate()
-                .flat_map(|(e, oe)| {
-                    oe.par_chunks_mut(TIME_BLOCK * nf)
-                        .enumerate()
-                        .map(move |(blk, ob)| (e, blk, ob))
-                })
+                .flat_map(|(e, oe)| oe.par_chunks_mut(block * nf).enumerate().map(move |(blk, ob)| (e, blk, ob)))
                 .for_each(job);
         });
     }

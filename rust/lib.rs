@@ -8,6 +8,7 @@
 //! * [`smooth`]: the sign-preserving Boltzmann reductions `smin_sp`/`smax_sp` (Sec. 4.5).
 //! * [`window`]: sliding reductions whose cost does not grow with the window length.
 //! * [`batch`]: full robustness signals and rolling-window robustness (Sec. 4.6.1), offline.
+//! * [`incremental`]: trailing-window evaluation that recomputes only values not yet final.
 //! * [`monitor`]: the online rolling-window monitor (Sec. 4.6.1).
 //! * [`prefix`]: the causal prefix monitor for the long-horizon backbone (Sec. 4.6.2).
 //!
@@ -28,6 +29,7 @@
 pub mod batch;
 pub mod error;
 pub mod formula;
+pub mod incremental;
 pub mod monitor;
 pub mod parser;
 pub mod pool;

@@ -1,37 +1,47 @@
 //! The online rolling-window monitor (Sec. 4.6.1) for batched environments.
 //!
-//! Each environment keeps its last `H + 1` samples in a mirrored ring buffer: every sample is
-//! written twice, at `i` and `i + H + 1`, so the trailing window is always one contiguous slice
-//! per predicate and no history is copied on a push. `push` returns, per environment, the
-//! robustness of every formula at the first sample of the trailing window — the same numbers
-//! [`crate::batch::rolling`] gives on the stream since the environment's last reset.
+//! `push` returns, per environment, the robustness of every formula at the first sample of the
+//! trailing window `x[max(0, t-H) ..= t]` of the stream since the environment's last reset —
+//! the same numbers [`crate::batch::rolling`] gives, through the same incremental engine
+//! ([`crate::incremental`]): no history is copied, and only node values that are not final
+//! yet are recomputed.
 
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::program::{Columns, Program, Semantics, Workspace};
+use crate::incremental::{self, EnvRings, Plan, PushScratch};
+use crate::program::{Program, Semantics};
 
 /// Fewer environments than this are pushed on the calling thread: handing them to the pool
 /// costs more than it saves.
 const PARALLEL_ENVS: usize = 64;
 
 thread_local! {
-    static WS: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
+    static SCRATCH: std::cell::RefCell<PushScratch> = std::cell::RefCell::new(PushScratch::default());
 }
 
-/// One environment's share of a push: its ring buffer, head and count, input row, output row.
-type PushItem<'a> = (((&'a mut [f64], (&'a mut usize, &'a mut usize)), &'a [f64]), &'a mut [f64]);
+/// One environment's share of a push: its rings, final markers and count, input and output row.
+type PushItem<'a> = (((&'a mut [f64], (&'a mut [usize], &'a mut usize)), &'a [f64]), &'a mut [f64]);
 
 /// A batched trailing-window monitor over a compiled bank.
 pub struct RollingMonitor {
     prog: Program,
+    plan: Plan,
     sem: Semantics,
     envs: usize,
     window: usize,
-    cap: usize,
-    buf: Vec<f64>,
-    head: Vec<usize>,
+    rings: Vec<f64>,
+    final_next: Vec<usize>,
     count: Vec<usize>,
+}
+
+fn alloc<T: Clone>(len: Option<usize>, fill: T, what: &str) -> Result<Vec<T>> {
+    let too_big = || Error::invalid(what, "small enough to allocate", "the requested size");
+    let len = len.ok_or_else(too_big)?;
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| too_big())?;
+    v.resize(len, fill);
+    Ok(v)
 }
 
 impl RollingMonitor {
@@ -40,26 +50,19 @@ impl RollingMonitor {
         if envs == 0 {
             return Err(Error::invalid("num_envs", ">= 1", envs));
         }
-        let cap = window
-            .checked_add(1)
-            .ok_or_else(|| Error::invalid("window", "small enough to allocate", window))?;
-        let size = envs
-            .checked_mul(prog.columns().len())
-            .and_then(|v| v.checked_mul(2 * cap))
-            .ok_or_else(|| Error::invalid("window", "small enough to allocate", window))?;
-        let mut buf = Vec::new();
-        buf.try_reserve_exact(size)
-            .map_err(|_| Error::invalid("num_envs × predicates × (window + 1)", "small enough to allocate", size))?;
-        buf.resize(size, 0.0);
+        let plan = Plan::new(&prog, window);
+        let what = "num_envs × (predicates + nodes) × (window + 1)";
+        let rings = alloc(plan.env_len().and_then(|l| l.checked_mul(envs)), 0.0, what)?;
+        let final_next = alloc(plan.num_instrs().checked_mul(envs), 0usize, what)?;
         Ok(RollingMonitor {
-            buf,
-            head: vec![0; envs],
             count: vec![0; envs],
+            rings,
+            final_next,
             prog,
+            plan,
             sem,
             envs,
             window,
-            cap,
         })
     }
 
@@ -103,40 +106,31 @@ impl RollingMonitor {
         }
         let nf = self.prog.num_outputs();
         let mut out = vec![0.0; self.envs * nf];
-        let (cap, prog, sem) = (self.cap, &self.prog, self.sem);
-        let env_buf = (np * 2 * cap).max(1);
-        let job = |(((buf, (head, count)), row), orow): PushItem<'_>| {
-            let i = *head;
-            for (p, &v) in row.iter().enumerate() {
-                buf[p * 2 * cap + i] = v;
-                buf[p * 2 * cap + i + cap] = v;
-            }
-            *head = (i + 1) % cap;
-            *count += 1;
-            let len = (*count).min(cap);
-            let view = Columns {
-                data: buf,
-                stride: 2 * cap,
-                offset: i + cap + 1 - len,
-                len,
-            };
-            WS.with(|cell| {
-                let ws = &mut *cell.borrow_mut();
-                prog.eval(&view, 1, sem, ws, |f, vals| orow[f] = vals[0]);
+        if self.plan.num_instrs() == 0 {
+            self.count.iter_mut().for_each(|c| *c += 1);
+            return Ok(out);
+        }
+        let (prog, plan, sem) = (&self.prog, &self.plan, self.sem);
+        let job = |(((rings, (final_next, count)), row), orow): PushItem<'_>| {
+            SCRATCH.with(|cell| {
+                let env = EnvRings { rings, final_next, count };
+                incremental::push(prog, plan, sem, env, row, orow, &mut cell.borrow_mut());
             });
         };
+        let env_len = plan.env_len().unwrap_or(0).max(1);
+        let ni = plan.num_instrs().max(1);
         if self.envs < PARALLEL_ENVS {
-            self.buf
-                .chunks_mut(env_buf)
-                .zip(self.head.iter_mut().zip(self.count.iter_mut()))
+            self.rings
+                .chunks_mut(env_len)
+                .zip(self.final_next.chunks_mut(ni).zip(self.count.iter_mut()))
                 .zip(margins.chunks(np.max(1)))
                 .zip(out.chunks_mut(nf.max(1)))
                 .for_each(job);
         } else {
             crate::pool::pool()?.install(|| {
-                self.buf
-                    .par_chunks_mut(env_buf)
-                    .zip(self.head.par_iter_mut().zip(self.count.par_iter_mut()))
+                self.rings
+                    .par_chunks_mut(env_len)
+                    .zip(self.final_next.par_chunks_mut(ni).zip(self.count.par_iter_mut()))
                     .zip(margins.par_chunks(np.max(1)))
                     .zip(out.par_chunks_mut(nf.max(1)))
                     .with_min_len(PARALLEL_ENVS / 2)
@@ -148,21 +142,15 @@ impl RollingMonitor {
 
     /// Starts the chosen environments over (all of them for `None`).
     pub fn reset(&mut self, mask: Option<&[bool]>) -> Result<()> {
-        match mask {
-            None => {
-                self.head.iter_mut().for_each(|h| *h = 0);
-                self.count.iter_mut().for_each(|c| *c = 0);
+        if let Some(m) = mask {
+            if m.len() != self.envs {
+                return Err(Error::shape("mask", &[m.len()], format!("[{}] (num_envs)", self.envs)));
             }
-            Some(m) => {
-                if m.len() != self.envs {
-                    return Err(Error::shape("mask", &[m.len()], format!("[{}] (num_envs)", self.envs)));
-                }
-                for (e, &r) in m.iter().enumerate() {
-                    if r {
-                        self.head[e] = 0;
-                        self.count[e] = 0;
-                    }
-                }
+        }
+        let ni = self.plan.num_instrs().max(1);
+        for (e, (fin, count)) in self.final_next.chunks_mut(ni).zip(self.count.iter_mut()).enumerate() {
+            if mask.is_none_or(|m| m[e]) {
+                incremental::reset(fin, count);
             }
         }
         Ok(())

@@ -62,6 +62,15 @@ pub struct Program {
     columns: Vec<String>,
 }
 
+/// Which positions of each instruction a trailing-window evaluation reads; see
+/// [`Program::reach`].
+pub(crate) struct Reach {
+    pub(crate) lo: Vec<usize>,
+    pub(crate) hi: Vec<usize>,
+    pub(crate) lo_read: Vec<usize>,
+    pub(crate) span: Vec<usize>,
+}
+
 /// A view of `P` signal columns of equal length, laid out as blocks of `stride` samples:
 /// column `p` is `data[p*stride + offset ..][..len]`.
 #[derive(Debug, Clone, Copy)]
@@ -191,7 +200,12 @@ impl Program {
         for i in 0..n {
             let mut out = std::mem::take(&mut ws.bufs[i]);
             out.resize(ws.need[i], 0.0);
-            self.run(i, cols, sem, ws, &mut out);
+            let Workspace { bufs, hard, soft, .. } = ws;
+            let bufs = &*bufs;
+            self.apply(i, sem, (hard, soft), &mut out, |c| match self.instrs[c] {
+                Instr::Atom(p) => cols.col(p),
+                _ => &bufs[c],
+            });
             ws.bufs[i] = out;
         }
         for (f, &r) in self.roots.iter().enumerate() {
@@ -203,29 +217,30 @@ impl Program {
         }
     }
 
-    fn operand<'s>(&self, i: usize, cols: &Columns<'s>, bufs: &'s [Vec<f64>]) -> &'s [f64] {
-        match self.instrs[i] {
-            Instr::Atom(p) => cols.col(p),
-            _ => &bufs[i],
-        }
-    }
-
-    fn run(&self, i: usize, cols: &Columns<'_>, sem: Semantics, ws: &mut Workspace, out: &mut [f64]) {
+    /// Computes instruction `i` into `out`. `operand(c)` gives the values of child `c` from the
+    /// position of `out[0]` on, as far as they are known (the end of that slice is the end of
+    /// the trace for temporal operators).
+    pub(crate) fn apply<'v>(
+        &self,
+        i: usize,
+        sem: Semantics,
+        scratch: (&mut Scratch<f64>, &mut SoftScratch),
+        out: &mut [f64],
+        operand: impl Fn(usize) -> &'v [f64],
+    ) {
         let n = out.len();
         match (&self.instrs[i], sem) {
             (Instr::Atom(_), _) => {}
             (Instr::Not(c), _) => {
-                let x = self.operand(*c, cols, &ws.bufs);
-                for (o, v) in out.iter_mut().zip(x) {
+                for (o, v) in out.iter_mut().zip(operand(*c)) {
                     *o = -v;
                 }
             }
-            (Instr::And(cs), Semantics::Hard) | (Instr::Or(cs), Semantics::Hard) => {
+            (Instr::And(cs) | Instr::Or(cs), Semantics::Hard) => {
                 let is_and = matches!(self.instrs[i], Instr::And(_));
-                out.copy_from_slice(&self.operand(cs[0], cols, &ws.bufs)[..n]);
+                out.copy_from_slice(&operand(cs[0])[..n]);
                 for &c in &cs[1..] {
-                    let x = self.operand(c, cols, &ws.bufs);
-                    for (o, &v) in out.iter_mut().zip(x) {
+                    for (o, &v) in out.iter_mut().zip(operand(c)) {
                         *o = if is_and { o.min(v) } else { o.max(v) };
                     }
                 }
@@ -234,21 +249,21 @@ impl Program {
                 // AND is -smax_sp(-operands): one sign flip on the way in and out.
                 let sign = if matches!(self.instrs[i], Instr::And(_)) { -1.0 } else { 1.0 };
                 if let [l, r] = cs.as_slice() {
-                    let (x, y) = (self.operand(*l, cols, &ws.bufs), self.operand(*r, cols, &ws.bufs));
-                    for ((o, &p), &q) in out.iter_mut().zip(x).zip(y) {
+                    for ((o, &p), &q) in out.iter_mut().zip(operand(*l)).zip(operand(*r)) {
                         *o = sign * smax2(sign * p, sign * q, beta_bool);
                     }
                 } else {
+                    let xs: Vec<&[f64]> = cs.iter().map(|&c| operand(c)).collect();
                     for (u, o) in out.iter_mut().enumerate() {
-                        let s = cs.iter().fold(SoftMax::EMPTY, |acc, &c| {
-                            acc.merge(SoftMax::single(sign * self.operand(c, cols, &ws.bufs)[u]), beta_bool)
-                        });
+                        let s = xs
+                            .iter()
+                            .fold(SoftMax::EMPTY, |acc, x| acc.merge(SoftMax::single(sign * x[u]), beta_bool));
                         *o = sign * s.value();
                     }
                 }
             }
             (Instr::Implies(l, r), sem) => {
-                let (x, y) = (self.operand(*l, cols, &ws.bufs), self.operand(*r, cols, &ws.bufs));
+                let (x, y) = (operand(*l), operand(*r));
                 for (u, o) in out.iter_mut().enumerate() {
                     *o = match sem {
                         Semantics::Hard => (-x[u]).max(y[u]),
@@ -257,9 +272,8 @@ impl Program {
                 }
             }
             (Instr::Temporal { op, a, b, child }, sem) => {
-                let c = self.operand(*child, cols, &ws.bufs);
-                let c = &c[..ws.need[*child].min(c.len())];
-                let (hard, soft) = (&mut ws.hard, &mut ws.soft);
+                let c = operand(*child);
+                let (hard, soft) = scratch;
                 match (op, sem) {
                     (TemporalOp::Eventually, Semantics::Hard) => sliding(&Max, c, *a, *b, out, hard),
                     (TemporalOp::Always, Semantics::Hard) => sliding(&Min, c, *a, *b, out, hard),
@@ -272,6 +286,65 @@ impl Program {
                 }
             }
         }
+    }
+
+    /// Per instruction: the column it reads if it is an atom.
+    pub(crate) fn atom_column(&self, i: usize) -> Option<usize> {
+        match self.instrs[i] {
+            Instr::Atom(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// The root instruction of each formula.
+    pub(crate) fn roots(&self) -> &[usize] {
+        &self.roots
+    }
+
+    /// For every instruction, relative to the position a root is read at: the offsets
+    /// `[lo, hi]` of the positions its parents read, the smallest offset `lo_read` at which a
+    /// parent's own needed range starts (so the child's values are handed over from there),
+    /// and its span.
+    pub(crate) fn reach(&self) -> Reach {
+        let n = self.instrs.len();
+        let (mut lo, mut hi) = (vec![usize::MAX; n], vec![0usize; n]);
+        let mut lo_read = vec![usize::MAX; n];
+        for &r in &self.roots {
+            lo[r] = 0;
+            lo_read[r] = 0;
+        }
+        for i in (0..n).rev() {
+            if lo[i] == usize::MAX {
+                continue;
+            }
+            let (l, h) = (lo[i], hi[i]);
+            let mut raise = |c: usize, dl: usize, dh: usize| {
+                lo[c] = lo[c].min(l.saturating_add(dl));
+                hi[c] = hi[c].max(h.saturating_add(dh));
+                lo_read[c] = lo_read[c].min(l);
+            };
+            match &self.instrs[i] {
+                Instr::Atom(_) => {}
+                Instr::Not(c) => raise(*c, 0, 0),
+                Instr::And(cs) | Instr::Or(cs) => cs.iter().for_each(|&c| raise(c, 0, 0)),
+                Instr::Implies(l, r) => {
+                    raise(*l, 0, 0);
+                    raise(*r, 0, 0);
+                }
+                Instr::Temporal { a, b, child, .. } => raise(*child, *a, *b),
+            }
+        }
+        let mut span = vec![0usize; n];
+        for i in 0..n {
+            span[i] = match &self.instrs[i] {
+                Instr::Atom(_) => 0,
+                Instr::Not(c) => span[*c],
+                Instr::And(cs) | Instr::Or(cs) => cs.iter().map(|&c| span[c]).max().unwrap_or(0),
+                Instr::Implies(l, r) => span[*l].max(span[*r]),
+                Instr::Temporal { b, child, .. } => b.saturating_add(span[*child]),
+            };
+        }
+        Reach { lo, hi, lo_read, span }
     }
 }
 
