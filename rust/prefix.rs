@@ -17,11 +17,50 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::formula::{Formula, Node, TemporalOp};
-use crate::program::{Columns, Program, Semantics, Workspace};
+
+/// A state condition resolved to margin columns, evaluated with the hard semantics.
+#[derive(Debug, Clone)]
+enum Cond {
+    Atom(usize),
+    Not(Box<Cond>),
+    And(Vec<Cond>),
+    Or(Vec<Cond>),
+    Implies(Box<Cond>, Box<Cond>),
+}
+
+impl Cond {
+    fn new(node: &Node, columns: &[String]) -> Result<Cond> {
+        Ok(match node {
+            Node::Pred { name, args } => {
+                let text = Node::atom_text(name, args);
+                let col = columns.iter().position(|c| *c == text).ok_or_else(|| Error::UnknownPredicate {
+                    predicate: text.clone(),
+                    columns: columns.to_vec(),
+                })?;
+                Cond::Atom(col)
+            }
+            Node::Not(c) => Cond::Not(Box::new(Cond::new(c, columns)?)),
+            Node::And(cs) => Cond::And(cs.iter().map(|c| Cond::new(c, columns)).collect::<Result<_>>()?),
+            Node::Or(cs) => Cond::Or(cs.iter().map(|c| Cond::new(c, columns)).collect::<Result<_>>()?),
+            Node::Implies(l, r) => Cond::Implies(Box::new(Cond::new(l, columns)?), Box::new(Cond::new(r, columns)?)),
+            Node::Temporal { .. } => return Err(not_backbone("a stage condition has no temporal operator", node)),
+        })
+    }
+
+    fn robustness(&self, row: &[f64]) -> f64 {
+        match self {
+            Cond::Atom(c) => row[*c],
+            Cond::Not(c) => -c.robustness(row),
+            Cond::And(cs) => cs.iter().map(|c| c.robustness(row)).fold(f64::INFINITY, f64::min),
+            Cond::Or(cs) => cs.iter().map(|c| c.robustness(row)).fold(f64::NEG_INFINITY, f64::max),
+            Cond::Implies(l, r) => (-l.robustness(row)).max(r.robustness(row)),
+        }
+    }
+}
 
 #[derive(Debug, Clone)]
 struct Stage {
-    cond: Program,
+    cond: Cond,
     lo: usize,
     hi: usize,
     hold: Option<usize>,
@@ -79,7 +118,7 @@ impl Backbone {
         let (mut lo, mut hi) = bounds(root)?;
         let mut body: &Node = child;
         let mut stages = Vec::new();
-        let compile = |n: &Node| Program::compile(&[Formula::new(n.clone())?], columns);
+        let compile = |n: &Node| Cond::new(n, columns);
         loop {
             if is_state(body) {
                 stages.push(Stage {
@@ -174,9 +213,6 @@ impl EnvState {
 /// Fewer environments than this are stepped on the calling thread.
 const PARALLEL_ENVS: usize = 512;
 
-thread_local! {
-    static WS: std::cell::RefCell<Workspace> = std::cell::RefCell::new(Workspace::default());
-}
 
 /// Batched causal progress monitor over a [`Backbone`].
 pub struct PrefixMonitor {
@@ -246,7 +282,7 @@ impl PrefixMonitor {
         let mut out = vec![0.0; b];
         let job = |((env, row), reward): ((&mut EnvState, &[f64]), &mut f64)| {
             let before = env.reached;
-            WS.with(|cell| advance(backbone, env, row, &mut cell.borrow_mut()));
+            advance(backbone, env, row);
             *reward = (env.reached - before) as f64 / k;
         };
         if self.envs.len() < PARALLEL_ENVS {
@@ -286,16 +322,8 @@ impl PrefixMonitor {
     }
 }
 
-fn holds(stage: &Stage, row: &[f64], ws: &mut Workspace) -> bool {
-    let view = Columns {
-        data: row,
-        stride: 1,
-        offset: 0,
-        len: 1,
-    };
-    let mut ok = false;
-    stage.cond.eval(&view, 1, Semantics::Hard, ws, |_, v| ok = v[0] >= 0.0);
-    ok
+fn holds(stage: &Stage, row: &[f64]) -> bool {
+    stage.cond.robustness(row) >= 0.0
 }
 
 /// Whether stage `k` may be reached at step `t`: inside the first window for `k = 0`, else
@@ -312,20 +340,20 @@ fn may_enter(backbone: &Backbone, env: &mut EnvState, k: usize, t: usize) -> boo
     q.front().is_some_and(|&w| w + s.lo <= t)
 }
 
-fn advance(backbone: &Backbone, env: &mut EnvState, row: &[f64], ws: &mut Workspace) {
+fn advance(backbone: &Backbone, env: &mut EnvState, row: &[f64]) {
     let t = env.t;
     let last = backbone.stages.len() - 1;
     for k in 0..=last {
         let stage = &backbone.stages[k];
         let enter = may_enter(backbone, env, k, t);
         let reached = match stage.hold {
-            None => enter && holds(stage, row, ws),
+            None => enter && holds(stage, row),
             Some(g) => {
                 env.eligible.push_back(enter);
                 if env.eligible.len() > g + 1 {
                     env.eligible.pop_front();
                 }
-                env.run = if holds(stage, row, ws) { env.run + 1 } else { 0 };
+                env.run = if holds(stage, row) { env.run + 1 } else { 0 };
                 env.run > g && env.eligible.len() == g + 1 && env.eligible.front() == Some(&true)
             }
         };
