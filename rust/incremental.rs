@@ -54,6 +54,10 @@ impl Plan {
                 None => cap[preds + i] = width(i),
             }
         }
+        // Powers of two turn the ring index into a mask.
+        for c in cap.iter_mut().filter(|c| **c > 0) {
+            *c = c.checked_next_power_of_two().unwrap_or(*c);
+        }
         let mut base = Vec::with_capacity(cap.len());
         let mut total = Some(0usize);
         for &c in &cap {
@@ -102,11 +106,21 @@ pub struct EnvRings<'a> {
     pub count: &'a mut usize,
 }
 
+/// `position mod cap`, a mask when `cap` is a power of two.
+#[inline]
+fn ring_index(position: usize, cap: usize) -> usize {
+    if cap.is_power_of_two() {
+        position & (cap - 1)
+    } else {
+        position % cap
+    }
+}
+
 impl Plan {
     /// Positions `from .. from + len` of a slot, as one slice (`len` at most its capacity).
     #[inline]
     fn slice<'r>(&self, rings: &'r [f64], slot: usize, from: usize, len: usize) -> &'r [f64] {
-        let start = self.base[slot] + from % self.cap[slot];
+        let start = self.base[slot] + ring_index(from, self.cap[slot]);
         &rings[start..start + len]
     }
 
@@ -114,7 +128,7 @@ impl Plan {
     #[inline]
     fn write(&self, rings: &mut [f64], slot: usize, from: usize, values: &[f64]) {
         let (base, cap) = (self.base[slot], self.cap[slot]);
-        let mut r = from % cap;
+        let mut r = ring_index(from, cap);
         for &v in values {
             rings[base + r] = v;
             rings[base + r + cap] = v;
