@@ -191,11 +191,48 @@ impl Backbone {
     }
 }
 
+/// The times a stage was reached that can still open the next stage's window `[w + lo, w + hi]`.
+/// With `lo = 0` the latest time dominates every earlier one, so it alone is kept.
+#[derive(Debug, Clone)]
+enum Witnesses {
+    Latest(Option<usize>),
+    All(VecDeque<usize>),
+}
+
+impl Witnesses {
+    fn clear(&mut self) {
+        match self {
+            Witnesses::Latest(w) => *w = None,
+            Witnesses::All(q) => q.clear(),
+        }
+    }
+
+    fn record(&mut self, t: usize) {
+        match self {
+            Witnesses::Latest(w) => *w = Some(t),
+            Witnesses::All(q) => q.push_back(t),
+        }
+    }
+
+    /// Whether some witness `w` has `w + lo <= t <= w + hi`; drops witnesses too old for `t`.
+    fn admits(&mut self, t: usize, lo: usize, hi: usize) -> bool {
+        match self {
+            Witnesses::Latest(w) => w.is_some_and(|w| w.saturating_add(hi) >= t && w + lo <= t),
+            Witnesses::All(q) => {
+                while q.front().is_some_and(|&w| w.saturating_add(hi) < t) {
+                    q.pop_front();
+                }
+                q.front().is_some_and(|&w| w + lo <= t)
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 struct EnvState {
     t: usize,
     reached: usize,
-    witnesses: Vec<VecDeque<usize>>,
+    witnesses: Vec<Witnesses>,
     run: usize,
     eligible: VecDeque<bool>,
 }
@@ -204,7 +241,7 @@ impl EnvState {
     fn clear(&mut self) {
         self.t = 0;
         self.reached = 0;
-        self.witnesses.iter_mut().for_each(VecDeque::clear);
+        self.witnesses.iter_mut().for_each(Witnesses::clear);
         self.run = 0;
         self.eligible.clear();
     }
@@ -228,7 +265,12 @@ impl PrefixMonitor {
         }
         let k = backbone.num_stages();
         let proto = EnvState {
-            witnesses: vec![VecDeque::new(); k],
+            witnesses: (0..k)
+                .map(|i| match backbone.stages.get(i + 1) {
+                    Some(next) if next.lo > 0 => Witnesses::All(VecDeque::new()),
+                    _ => Witnesses::Latest(None),
+                })
+                .collect(),
             ..EnvState::default()
         };
         let mut envs = Vec::new();
@@ -333,11 +375,7 @@ fn may_enter(backbone: &Backbone, env: &mut EnvState, k: usize, t: usize) -> boo
     if k == 0 {
         return s.lo <= t && t <= s.hi;
     }
-    let q = &mut env.witnesses[k - 1];
-    while q.front().is_some_and(|&w| w.saturating_add(s.hi) < t) {
-        q.pop_front();
-    }
-    q.front().is_some_and(|&w| w + s.lo <= t)
+    env.witnesses[k - 1].admits(t, s.lo, s.hi)
 }
 
 fn advance(backbone: &Backbone, env: &mut EnvState, row: &[f64]) {
@@ -360,12 +398,7 @@ fn advance(backbone: &Backbone, env: &mut EnvState, row: &[f64]) {
         if reached {
             env.reached = env.reached.max(k + 1);
             if k < last {
-                let keep_latest_only = backbone.stages[k + 1].lo == 0;
-                let q = &mut env.witnesses[k];
-                if keep_latest_only {
-                    q.clear();
-                }
-                q.push_back(t);
+                env.witnesses[k].record(t);
             }
         }
     }
