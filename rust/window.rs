@@ -123,6 +123,9 @@ impl Reduction for SoftMinReduction {
     }
 }
 
+/// Blocks scanned together by [`sliding`].
+const LANES: usize = 4;
+
 /// Below this many samples a window pass runs on one thread even when parallelism is allowed.
 const PARALLEL_MIN: usize = 1 << 15;
 
@@ -212,19 +215,30 @@ pub fn sliding<R: Reduction>(r: &R, c: &[f64], a: usize, b: usize, out: &mut [f6
     let Scratch { prefix, suffix, .. } = scratch;
     prefix.resize(m, r.identity());
     suffix.resize(m, r.identity());
-    for_blocks(par, prefix, suffix, w, |k, pre, suf| {
-        let bs = k * w;
-        let mut acc = r.identity();
-        for (j, p) in pre.iter_mut().enumerate() {
-            acc = r.combine(acc, y(bs + j));
-            *p = acc;
+    // Block-wise scans are chains of dependent combinations; LANES neighbouring blocks are
+    // scanned together so that their chains overlap in the pipeline.
+    for_blocks(par, prefix, suffix, w * LANES, |k, pre, suf| {
+        let bs = k * w * LANES;
+        let len = pre.len();
+        let mut acc = [r.identity(); LANES];
+        for j in 0..w {
+            for (l, a) in acc.iter_mut().enumerate() {
+                let idx = l * w + j;
+                if idx < len {
+                    *a = r.combine(*a, y(bs + idx));
+                    pre[idx] = *a;
+                }
+            }
         }
-        let last = suf.len() - 1;
-        let mut acc = y(bs + last);
-        suf[last] = acc;
-        for j in (0..last).rev() {
-            acc = r.combine(y(bs + j), acc);
-            suf[j] = acc;
+        let mut acc = [r.identity(); LANES];
+        for j in (0..w).rev() {
+            for (l, a) in acc.iter_mut().enumerate() {
+                let idx = l * w + j;
+                if idx < len {
+                    *a = r.combine(y(bs + idx), *a);
+                    suf[idx] = *a;
+                }
+            }
         }
     });
     let (prefix, suffix) = (&*prefix, &*suffix);
