@@ -152,6 +152,9 @@ pub fn rolling(prog: &Program, x: &[f64], d: Dims, window: usize, sem: Semantics
     if d.time == 0 || nf == 0 {
         return Ok(out);
     }
+    // A window reaching past the start of the trace changes nothing, so it is clipped to the
+    // trace length before any ring is sized.
+    let window = window.min(d.time.saturating_sub(1));
     let plan = Plan::new(prog, window);
     let env_len = plan
         .env_len()

@@ -332,3 +332,11 @@ def test_prefix_reset_starts_chosen_envs_over() -> None:
     monitor.reset()
     assert monitor.stage.tolist() == [0, 0]
     assert monitor.step(np.array([[1.0], [-math.inf]])).tolist() == [1.0, 0.0]
+
+
+def test_rolling_with_a_window_longer_than_the_trace_equals_the_whole_prefix() -> None:
+    bank = v2s.Bank(["F_[0,3](a AND G_[1,2](b))", "G_[0,5](a) -> F_[2,4](b)"])
+    x = np.random.default_rng(3).normal(size=(2, 12, 2))
+    whole = bank.rolling(x, window=11)
+    np.testing.assert_array_equal(bank.rolling(x, window=2**40), whole)
+    np.testing.assert_array_equal(whole, np.stack([bank.robustness(x[:, : t + 1])[:, 0] for t in range(12)], axis=1))
