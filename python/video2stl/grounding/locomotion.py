@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+import numpy.typing as npt
 
 from video2stl.datasets import Trajectory
 from video2stl.grounding.config import GroundingConfig
@@ -285,6 +286,85 @@ class TorqueWithinLimit(_Bounded):
 
 
 @dataclass(frozen=True)
+class GaitModeSwitch:
+    """Gait-mode selection by forward speed with hysteresis (the tables' "Mode hysteresis").
+
+    ``modes`` are ordered by speed; ``modes[k]`` is entered from below when the speed reaches
+    ``entry[k-1]`` and left downwards when it drops below ``exit[k-1]`` (``exit < entry``), so
+    a speed between the two keeps the current mode. GPT-5.6 / Qwen: walk/trot 0.72 / 0.65 m/s,
+    trot/bound 1.55 / 1.45 m/s; Gemini: trot entry 0.72, walk return 0.65 m/s. An episode starts
+    from the slowest mode, so its first step takes the mode whose entry speed it has reached.
+    The speed is ``|v_x|`` of the trunk (``base_lin_vel[0]``; the tables give the thresholds in
+    m/s, not the signal) or, with ``speed_source="command"``, the commanded ``|v_x^cmd|``.
+    """
+
+    modes: tuple[GaitMode, ...]
+    entry: tuple[float, ...]
+    exit: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.entry) != len(self.modes) - 1 or len(self.exit) != len(self.modes) - 1:
+            raise GroundingError(f"{len(self.modes)} gait modes need {len(self.modes) - 1} entry "
+                                 f"and exit speeds, got {self.entry} / {self.exit}")
+        for k, (up, down) in enumerate(zip(self.entry, self.exit, strict=True)):
+            if not down < up:
+                raise GroundingError(f"exit speed {down} of {self.modes[k + 1]} must lie below its "
+                                     f"entry speed {up}")
+
+    def next_mode(self, previous: npt.NDArray[np.int64],
+                  speed: FloatArray) -> npt.NDArray[np.int64]:
+        """The mode index of every env given its previous mode index and current speed."""
+        mode = np.zeros_like(previous)
+        for k in range(1, len(self.modes)):
+            held = (speed >= self.entry[k - 1]) | ((previous >= k) & (speed >= self.exit[k - 1]))
+            mode = np.where(held, k, mode)
+        return mode
+
+
+@dataclass(frozen=True)
+class GroupAggregation:
+    """Gemini's group aggregation (``tab:gemini_parameters``): ``rho_g`` is the sign-preserving
+    Boltzmann soft-min (sharpness ``beta``) of the group's active specifications, and the STL
+    reward is ``sum_g w_g tanh(rho_g / alpha_g)`` with w_safe = w_track = 1, w_pattern 1.1
+    (walk) / 1.2 (trot), alpha_g = 1, beta_group = 0.5."""
+
+    beta: float
+    alpha: Mapping[str, float]
+    weights: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class AuxiliaryTerms:
+    """GPT-5.6 / Qwen reward terms around the specification aggregate (``tab:gpt_parameters``,
+    ``tab:qwen_parameters``, "Aggregation, reward, and filtering")::
+
+        r_stl = w_spec * g_t * sum_i w_i tanh(rho_i/s_i) / sum_i w_i
+                + w_safe * tanh(rho_safe / alpha_safe) - gamma_tau * sum_j tau_j^2
+        r     = lambda_stl * r_stl + lambda_lin * exp(-|v_xy - v_xy^cmd|^2 / sigma)
+                + lambda_ang * exp(-(omega_z - omega_z^cmd)^2 / sigma)
+                + c_rate * |a_t - a_{t-1}|^2
+
+    with ``rho_safe = min_j (tau_max - |tau_j|) / tau_max`` (the torque limit's margin as a
+    fraction of the limit, so that the tanh scale 0.25 is dimensionless) and the warm-up gate
+    ``g_t = 1`` from the episode's ``warmup``-th step on (0 before; the paper's 50-step warm-up).
+    w_spec = 1, w_safe = alpha_safe = 0.25, tau_max = 18 N m, gamma_tau = 1e-6, lambda_stl /
+    lambda_lin / lambda_ang = 1 / 1 / 0.5, c_rate = -0.01, sigma = ``tracking_sigma`` = 0.25;
+    ``lambda_stl`` is the reward record's ``lambda_local``. The tracking and action-rate terms
+    follow the Barkour joystick reward whose names the tables use (``tracking_sigma``).
+    """
+
+    spec_weight: float = 1.0
+    safety_weight: float = 0.25
+    safety_scale: float = 0.25
+    tau_max: float = 18.0
+    torque_effort: float = 1e-6
+    linear_tracking: float = 1.0
+    angular_tracking: float = 0.5
+    action_rate: float = -0.01
+    tracking_sigma: float = 0.25
+
+
+@dataclass(frozen=True)
 class LocomotionPreset:
     """The fixed constants of one of the paper's locomotion tables (one gait mode)."""
 
@@ -297,6 +377,9 @@ class LocomotionPreset:
     beta_bool: float
     beta_temporal: float
     weights: Mapping[str, float] = field(default_factory=dict)
+    switch: GaitModeSwitch | None = None
+    groups: GroupAggregation | None = None
+    auxiliary: AuxiliaryTerms | None = None
 
     @property
     def label(self) -> str:
@@ -304,6 +387,14 @@ class LocomotionPreset:
 
 
 _MODES: tuple[GaitMode, ...] = ("walk", "trot", "bound")
+
+GPT_SWITCH = GaitModeSwitch(modes=_MODES, entry=(0.72, 1.55), exit=(0.65, 1.45))
+"""Walk/trot/bound hysteresis of ``tab:gpt_parameters`` and ``tab:qwen_parameters``."""
+
+GEMINI_SWITCH = GaitModeSwitch(modes=("walk", "trot"), entry=(0.72,), exit=(0.65,))
+"""Trot entry / walk return of ``tab:gemini_parameters``."""
+
+GEMINI_GROUPS = ("safety", "tracking", "pattern")
 
 
 def _gpt_like(name: PresetName, table: str, mode: GaitMode, roll: bool,
@@ -322,7 +413,7 @@ def _gpt_like(name: PresetName, table: str, mode: GaitMode, roll: bool,
         name=name, table=table, mode=mode, parameters=parameters,
         bounds={"H": 30, "h_c": (29, 20, 15)[i], "h_s": (14, 10, 7)[i]},
         swing_mirrors_contact=False, beta_bool=1.0 / 0.10, beta_temporal=1.0 / 0.12,
-        weights=weights,
+        weights=weights, switch=GPT_SWITCH, auxiliary=AuxiliaryTerms(),
     )
 
 
@@ -343,7 +434,10 @@ def _gemini(mode: GaitMode) -> LocomotionPreset:
     return LocomotionPreset(
         name="gemini", table="tab:gemini_parameters", mode=mode, parameters=parameters,
         bounds={"H": window, "h_c": 25, "h_p": 13, "W": window},
-        swing_mirrors_contact=True, beta_bool=20.0, beta_temporal=20.0,
+        swing_mirrors_contact=True, beta_bool=20.0, beta_temporal=20.0, switch=GEMINI_SWITCH,
+        groups=GroupAggregation(
+            beta=0.5, alpha={g: 1.0 for g in GEMINI_GROUPS},
+            weights={"safety": 1.0, "tracking": 1.0, "pattern": (1.1, 1.2)[i]}),
     )
 
 
