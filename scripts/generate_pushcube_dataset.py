@@ -45,6 +45,7 @@ import numpy as np
 import numpy.typing as npt
 
 from video2stl.datasets import Trajectory, TrajectorySet
+from video2stl.maniskill.signals import STANDARD_NAMES, pushcube_signals
 
 ENV_ID = "PushCube-v1"
 ENV_KWARGS: dict[str, Any] = {
@@ -260,38 +261,18 @@ def _to_numpy(value: Any) -> Vector:
 
 
 class Recorder:
-    """Per-step standard manipulation signals read from the simulator state."""
+    """Per-step standard manipulation signals read from the simulator state.
+
+    The signals are :func:`video2stl.maniskill.signals.pushcube_signals`, the same function the
+    STL reward reads during training.
+    """
 
     def __init__(self) -> None:
-        self.rows: dict[str, list[Vector]] = {
-            name: []
-            for name in (
-                "object_pos",
-                "object_quat",
-                "effector_pos",
-                "effector_quat",
-                "effector_vel",
-                "goal_pos",
-                "grasped",
-                "support_z",
-                "task_success",
-            )
-        }
+        self.rows: dict[str, list[Vector]] = {name: [] for name in STANDARD_NAMES}
 
-    def record(self, env: Any, success: bool) -> None:
-        cube_pose = env.obj.pose
-        tcp_pose = env.agent.tcp.pose
-        self.rows["object_pos"].append(_to_numpy(cube_pose.p))
-        self.rows["object_quat"].append(_to_numpy(cube_pose.q))
-        self.rows["effector_pos"].append(_to_numpy(tcp_pose.p))
-        self.rows["effector_quat"].append(_to_numpy(tcp_pose.q))
-        self.rows["effector_vel"].append(_to_numpy(env.agent.tcp.linear_velocity))
-        self.rows["goal_pos"].append(_to_numpy(env.goal_region.pose.p))
-        self.rows["grasped"].append(np.array(float(bool(env.agent.is_grasping(env.obj)[0]))))
-        # The table top is z = 0 in ManiSkill's TableSceneBuilder; a resting cube's centre is at
-        # its half size.
-        self.rows["support_z"].append(np.array(float(env.cube_half_size)))
-        self.rows["task_success"].append(np.array(float(success)))
+    def record(self, env: Any, info: dict[str, Any]) -> None:
+        for name, value in pushcube_signals(env, info).items():
+            self.rows[name].append(value[0])
 
     def signals(self) -> dict[str, Vector]:
         return {name: np.stack(rows) for name, rows in self.rows.items()}
@@ -309,8 +290,9 @@ def run_episode(
     goal_xy = _to_numpy(base.goal_region.pose.p)[:2]
     pusher = ScriptedPusher(params, cube_xy, goal_xy, rng)
     recorder = Recorder()
-    success = bool(base.evaluate()["success"][0])
-    recorder.record(base, success)
+    evaluated = base.evaluate()
+    success = bool(evaluated["success"][0])
+    recorder.record(base, evaluated)
     ever_success = success
     steps = 0
     ended_by = "max_steps"
@@ -323,7 +305,7 @@ def run_episode(
         steps += 1
         success = bool(info["success"][0])
         ever_success = ever_success or success
-        recorder.record(base, success)
+        recorder.record(base, info)
     signals = recorder.signals()
     final_goal_distance = float(np.linalg.norm(signals["object_pos"][-1, :2] - goal_xy))
     meta = {
