@@ -57,7 +57,7 @@ def _numpy(value: Any) -> FloatArray:
     """A batched torch tensor (any device) or array as float64 numpy, env axis first."""
     if hasattr(value, "detach"):
         value = value.detach().cpu().numpy()
-    return np.asarray(value, dtype=np.float64)
+    return np.array(value, dtype=np.float64)
 
 
 def _rows(value: float, n: int) -> FloatArray:
