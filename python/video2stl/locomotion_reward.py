@@ -314,8 +314,9 @@ class LocomotionReward:
         rate = np.sum((action - prev) ** 2, axis=-1)
         terms.update(gate=gate, safety=safety, effort=effort, stl=stl, tracking_lin=linear,
                      tracking_ang=angular, action_rate=rate)
-        return (self.spec.lambda_stl * stl + aux.linear_tracking * linear
-                + aux.angular_tracking * angular + aux.action_rate * rate)
+        total: FloatArray = (self.spec.lambda_stl * stl + aux.linear_tracking * linear
+                             + aux.angular_tracking * angular + aux.action_rate * rate)
+        return total
 
 
 def term_names(spec: LocomotionRewardSpec) -> list[str]:

@@ -39,7 +39,7 @@ def main() -> None:
     sharded = NamedSharding(mesh, PartitionSpec("envs"))
     for backend in ("jax", "callback"):
         reward = LocomotionSTLReward(rewarded, backend=backend)  # type: ignore[arg-type]
-        start = jax.vmap(lambda _: reward.init())(jnp.arange(ENVS))
+        start = jax.vmap(lambda _, r=reward: r.init())(jnp.arange(ENVS))
         split = jax.tree_util.tree_map(lambda x: x.reshape((len(devices), -1) + x.shape[1:]),
                                        start)
         pmapped = jax.pmap(jax.vmap(reward.step))

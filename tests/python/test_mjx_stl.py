@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 from test_grounding_synthetic import trot_like
 
 import video2stl as v2s
-from video2stl.grounding import GroundedBank, GroundingError, ground_bank, preset
 from video2stl.filtering import filter_bank
+from video2stl.grounding import GroundedBank, GroundingError, ground_bank, preset
 from video2stl.locomotion_reward import LocomotionReward
 from video2stl.reward import build_reward
 from video2stl.spec.banks import load_embedded
@@ -27,8 +27,8 @@ pytestmark = pytest.mark.mjx
 jax = pytest.importorskip("jax")
 jnp = jax.numpy
 
-from video2stl.mjx.stl_jax import RollingProgram  # noqa: E402
-from video2stl.mjx.stl_reward import LocomotionSTLReward  # noqa: E402
+from video2stl.mjx.stl_jax import RollingProgram
+from video2stl.mjx.stl_reward import LocomotionSTLReward
 
 ATOMS = (("pred", "a", ()), ("pred", "b", ()), ("pred", "Contact", ("front_left",)))
 STEPS, ENVS = 60, 3
@@ -117,7 +117,7 @@ def test_rolling_program_reset_where_clears_only_done_envs() -> None:
         state = jax.vmap(program.push)(state, jnp.full((3, 1), value))
     cleared = program.reset_where(jnp.array([False, True, False]), state)
     fresh = program.init()
-    assert np.array_equal(cleared.count, [2, 0, 2]) and np.array_equal(cleared.head, [2, 0, 2])
+    assert np.array_equal(cleared.length, [2, 0, 2]) and np.array_equal(cleared.head, [2, 0, 2])
     assert np.array_equal(cleared.rows[1], fresh.rows)
     assert np.array_equal(cleared.rows[0], state.rows[0])
     assert np.array_equal(cleared.rows[2], state.rows[2])
@@ -272,7 +272,7 @@ DEVICES_SCRIPT = Path(__file__).with_name("mjx_two_devices.py")
 def test_both_backends_run_sharded_over_two_host_devices() -> None:
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
                JAX_PLATFORMS="cpu")
-    done = subprocess.run([sys.executable, str(DEVICES_SCRIPT)], env=env, capture_output=True,
+    done = subprocess.run([sys.executable, str(DEVICES_SCRIPT)], check=False, env=env, capture_output=True,
                           text=True, timeout=300, cwd=DEVICES_SCRIPT.parent)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "devices 2" in done.stdout and "agree" in done.stdout, done.stdout

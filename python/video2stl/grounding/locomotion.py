@@ -454,6 +454,9 @@ def preset(name: str, mode: str = "trot") -> LocomotionPreset:
     height 0.06 / 0.02 m, pitch (8, 7) deg / 5 deg, torque 18 / 5 N m, forward tracking
     (0.55, 0.60) m/s with margin rho_x / eps_x, lateral and yaw 0.05, H = W = (30, 24),
     h_c = 25, h_p = 13, beta 20. Scales the tables do not give are 1 (margin in signal units).
+    Reward constants (:mod:`video2stl.locomotion_reward`): GPT/Qwen carry the walk/trot/bound
+    switch :data:`GPT_SWITCH` and the :class:`AuxiliaryTerms`; Gemini the walk/trot switch
+    :data:`GEMINI_SWITCH` and the :class:`GroupAggregation` (w_pattern of ``mode``).
     """
     modes = {m: m for m in _MODES}
     if mode not in modes:

@@ -19,10 +19,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import video2stl as v2s
 
@@ -33,11 +34,12 @@ _TEMPORAL = ("F", "G")
 
 
 class RollingState(NamedTuple):
-    """One env's ring buffer: ``rows[capacity, P]``, the next slot to write, samples held."""
+    """One env's ring buffer: ``rows[capacity, P]``, the next slot to write, the number of
+    samples held (the trailing window's length)."""
 
     rows: Array
     head: Array
-    count: Array
+    length: Array
 
 
 @dataclass(frozen=True)
@@ -76,7 +78,7 @@ def smax_sp(z: Array, beta: float, axis: int) -> Array:
     finite = jnp.where(jnp.isfinite(z), z, 0.0)
     den = jnp.sum(weight, axis=axis, keepdims=True)
     mean = jnp.sum(weight * finite, axis=axis, keepdims=True) / jnp.where(den > 0, den, 1.0)
-    tiny = jnp.finfo(z.dtype).tiny
+    tiny = float(np.finfo(z.dtype).tiny)
     value = jnp.where(top > 0, jnp.maximum(mean, tiny), jnp.where(top < 0, jnp.minimum(mean, -tiny), 0.0))
     value = jnp.where(jnp.isinf(top), top, value)
     return jnp.squeeze(value, axis=axis)
@@ -152,7 +154,7 @@ def compile_formula(formula: v2s.Formula, columns: dict[str, int], capacity: int
             raise ValueError(f"unknown formula tree node {kind!r} in {formula}")
         for sub in reversed(subs):
             if not isinstance(sub, tuple):
-                raise ValueError(f"malformed formula tree under {kind!r} in {formula}")
+                raise TypeError(f"malformed formula tree under {kind!r} in {formula}")
             pending.append((sub, sub_lo, sub_hi, index))
     children: dict[int, list[int]] = {}
     for parent, index in links:
@@ -166,7 +168,7 @@ def compile_formula(formula: v2s.Formula, columns: dict[str, int], capacity: int
 def _atom_text(node: tuple[object, ...]) -> str:
     args = node[2]
     if not isinstance(args, tuple):
-        raise ValueError(f"predicate node {node[1]!r} has no argument tuple")
+        raise TypeError(f"predicate node {node[1]!r} has no argument tuple")
     return f"{node[1]}({','.join(str(a) for a in args)})" if args else str(node[1])
 
 
@@ -208,7 +210,7 @@ class RollingProgram:
         return RollingState(
             rows=jnp.zeros((self.capacity, len(self.predicates)), dtype=dtype),
             head=jnp.zeros((), dtype=jnp.int32),
-            count=jnp.zeros((), dtype=jnp.int32),
+            length=jnp.zeros((), dtype=jnp.int32),
         )
 
     def push(self, state: RollingState, row: Array) -> RollingState:
@@ -219,15 +221,15 @@ class RollingProgram:
         return RollingState(
             rows=rows,
             head=(state.head + 1) % self.capacity,
-            count=jnp.minimum(state.count + 1, self.capacity),
+            length=jnp.minimum(state.length + 1, self.capacity),
         )
 
     def window_rows(self, state: RollingState) -> tuple[Array, Array]:
         """The trailing window oldest first ``[capacity, P]`` (rows past ``length`` are stale)
         and its length."""
-        start = (state.head - state.count) % self.capacity
+        start = (state.head - state.length) % self.capacity
         order = (start + jnp.arange(self.capacity)) % self.capacity
-        return state.rows[order], state.count
+        return state.rows[order], state.length
 
     def evaluate(self, state: RollingState) -> Array:
         """``[F]`` robustness of each formula at the start of the trailing window."""
@@ -279,7 +281,10 @@ class RollingProgram:
         return _reduce(gathered, is_max, beta, 1)
 
 
-def reset_where(done: Array, state: object, fresh: object) -> object:
+State = TypeVar("State")
+
+
+def reset_where(done: Array, state: State, fresh: State) -> State:
     """``state`` with the leaves of ``fresh`` wherever ``done``; ``done`` is a scalar or has the
     leading (batch) axes of every leaf, and ``fresh`` broadcasts against each leaf."""
     done = jnp.asarray(done, dtype=bool)
@@ -288,4 +293,5 @@ def reset_where(done: Array, state: object, fresh: object) -> object:
         mask = done.reshape(done.shape + (1,) * (old.ndim - done.ndim))
         return jnp.where(mask, jnp.asarray(new, old.dtype), old)
 
-    return jax.tree_util.tree_map(pick, state, fresh)
+    out: State = jax.tree_util.tree_map(pick, state, fresh)
+    return out

@@ -10,8 +10,8 @@ warm-up gate, safety, tracking and action-rate terms; Gemini's group soft-min). 
 of the windows comes from one of two backends:
 
 * ``"jax"`` — :class:`video2stl.mjx.stl_jax.RollingProgram`, pure ``jnp``;
-* ``"callback"`` — ``jax.pure_callback`` into the Rust kernel (``Bank.robustness`` for full
-  windows, ``Bank.rolling`` for the windows of an episode's first steps) on the whole
+* ``"callback"`` — ``jax.pure_callback`` into the Rust kernel (``Bank.robustness`` at
+  ``t = 0`` of each trailing window, envs batched by window length) on the whole
   ``[B, W, P]`` batch at once (``vmap_method="broadcast_all"``, so Brax's vmap, and pmap over
   devices, make one host call per device and step). The ring buffers stay in the JAX state.
 
@@ -101,9 +101,7 @@ class LocomotionSTLReward:
 
     def reset_where(self, done: Array, state: RewardState) -> RewardState:
         """``state`` with the envs where ``done`` started over (``done`` scalar or ``[B]``)."""
-        fresh = reset_where(done, state, self.init())
-        assert isinstance(fresh, RewardState)
-        return fresh
+        return reset_where(done, state, self.init())
 
     def step(self, state: RewardState, signals: Mapping[str, Array], action: Array,
              prev_action: Array) -> tuple[RewardState, Array, dict[str, Array]]:
@@ -157,7 +155,8 @@ class LocomotionSTLReward:
         if self.backend == "jax":
             return jnp.stack([p.evaluate(r) for p, r in zip(self._programs, rolling, strict=True)])
         windows = [p.window_rows(r) for p, r in zip(self._programs, rolling, strict=True)]
-        shape = jax.ShapeDtypeStruct((len(self._programs), self.num_formulas), self.dtype)
+        shape = jax.ShapeDtypeStruct(  # type: ignore[no-untyped-call]
+            (len(self._programs), self.num_formulas), self.dtype)
         args = [w for w, _ in windows] + [n for _, n in windows]
         result: Array = jax.pure_callback(self._host_robustness, shape, *args,
                                           vmap_method="broadcast_all")
@@ -217,18 +216,13 @@ def window_robustness(bank: v2s.Bank, windows: npt.NDArray[np.generic],
                       ) -> npt.NDArray[np.float64]:
     """``[N, F]`` robustness at the start of ``windows[i, :lengths[i]]`` by the Rust kernel.
 
-    Full windows are whole traces (``Bank.robustness`` at ``t = 0``); a shorter one is the
-    trailing window of its last sample in ``Bank.rolling`` over the buffer's capacity.
+    A window of length ``L`` is a whole trace of ``L`` samples, so ``Bank.robustness`` at
+    ``t = 0`` of ``windows[i, :L]`` is its rolling value; the envs are batched by length (all
+    full windows in one call, the windows of episodes' first steps by their length).
     """
-    count, capacity = windows.shape[0], windows.shape[1]
-    out = np.empty((count, len(bank)))
-    full = lengths >= capacity
+    out = np.full((windows.shape[0], len(bank)), np.nan)
     data = np.ascontiguousarray(windows, dtype=np.float64)
-    if full.any():
-        out[full] = bank.robustness(data[full], semantics=semantics)[:, 0]
-    partial = np.flatnonzero(~full & (lengths > 0))
-    if partial.size:
-        rolled = bank.rolling(data[partial], window=capacity - 1, semantics=semantics)
-        out[partial] = rolled[np.arange(partial.size), lengths[partial] - 1]
-    out[lengths <= 0] = np.nan
+    for length in np.unique(lengths[lengths > 0]):
+        chosen = np.flatnonzero(lengths == length)
+        out[chosen] = bank.robustness(data[chosen, : int(length)], semantics=semantics)[:, 0]
     return out
