@@ -11,6 +11,8 @@ import sys
 from collections.abc import Sequence
 
 from video2stl.cli import pipeline_commands, spec_commands
+from video2stl.maniskill import cli as maniskill_commands
+from video2stl.mjx import cli as brax_commands
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,6 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     spec_commands.register(subparsers)
     pipeline_commands.register(subparsers)
+    maniskill_commands.register(subparsers)
+    brax_commands.register(subparsers)
     return parser
 
 
