@@ -1,4 +1,4 @@
-"""Env-steps/s of :class:`video2stl.maniskill.vector_env.CpuVectorEnv`, optionally with the STL reward.
+"""Env-steps/s of :class:`video2stl.maniskill.vector_env.CpuVectorEnv`, optionally with STL reward.
 
 Steps ``--num-envs`` CPU ManiSkill envs with uniform random actions for ``--seconds`` (after
 ``--warmup-steps`` vector steps) once per ``--workers`` value and prints one JSON line per run;

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-pytest.importorskip("mani_skill", reason="mani_skill is not installed (pip install -e '.[maniskill]')")
+pytest.importorskip("mani_skill", reason="mani_skill is not installed (pip install '.[maniskill]')")
 
 import torch
 from mani_skill.utils.structs import Pose
@@ -83,7 +83,8 @@ def single_env(task: str, max_episode_steps: int | None = None, **overrides: Any
 
 def test_task_specs_follow_the_registry_and_the_paper() -> None:
     budgets = {"PushCube-v1": (2048, 20, 2_000_000), "StackCube-v1": (1024, 50, 30_000_000),
-               "LiftPegUpright-v1": (1024, 50, 25_000_000), "PlaceSphere-v1": (1024, 50, 10_000_000)}
+               "LiftPegUpright-v1": (1024, 50, 25_000_000),
+               "PlaceSphere-v1": (1024, 50, 10_000_000)}
     assert set(TASKS) == set(budgets)
     for env_id, spec in TASKS.items():
         assert (spec.num_envs, spec.rollout_steps, spec.total_env_steps) == budgets[env_id]
@@ -112,10 +113,15 @@ def test_signals_have_dataset_shapes_and_follow_the_state(task: str) -> None:
             assert signals[name].dtype == np.float64
         pose = getattr(base, actor).pose
         np.testing.assert_allclose(signals["object_pos"], pose.p.numpy(), atol=1e-7)
-        np.testing.assert_allclose(signals["effector_pos"], base.agent.tcp.pose.p.numpy(), atol=1e-7)
+        np.testing.assert_allclose(signals["effector_pos"], base.agent.tcp.pose.p.numpy(),
+                                   atol=1e-7)
         assert signals["task_success"][0] == float(info["success"][0])
         assert signals["grasped"][0] == float(base.agent.is_grasping(getattr(base, actor))[0])
         rows.append(signals)
+    lean = signals_from_env(task, env, info, grasp=False)
+    assert ("grasped" in lean) is (task in ("StackCube-v1", "PlaceSphere-v1"))  # info has it
+    for name, value in lean.items():
+        np.testing.assert_array_equal(value, rows[-1][name])
     stacked = {name: np.concatenate([r[name] for r in rows]) for name in rows[0]}
     trajectory = Trajectory(signals=stacked, success=False, dt=float(base.control_timestep))
     assert trajectory.length == 31

@@ -70,18 +70,19 @@ def _success(base: Any, info: Info) -> FloatArray:
     return _numpy(flag)
 
 
-def _grasped(base: Any, actor: Any, info: Info, key: str | None) -> FloatArray:
-    """``agent.is_grasping(actor)``, reusing the value ManiSkill's ``evaluate`` put in ``info``."""
+def _grasped(base: Any, actor: Any, info: Info, key: str | None, grasp: bool) -> FloatArray | None:
+    """``agent.is_grasping(actor)``, reusing the value ManiSkill's ``evaluate`` put in ``info``;
+    None when it is not there and ``grasp`` is false (the CPU contact query is skipped)."""
     if info is not None and key is not None and key in info:
         return _numpy(info[key])
-    return _numpy(base.agent.is_grasping(actor))
+    return _numpy(base.agent.is_grasping(actor)) if grasp else None
 
 
-def _common(base: Any, actor: Any, goal_pos: FloatArray, grasped: FloatArray,
+def _common(base: Any, actor: Any, goal_pos: FloatArray, grasped: FloatArray | None,
             support_z: FloatArray, success: FloatArray) -> SignalDict:
     pose, tcp = actor.pose, base.agent.tcp
     tcp_pose = tcp.pose
-    return {
+    signals = {
         "object_pos": _numpy(pose.p),
         "object_quat": _numpy(pose.q),
         "effector_pos": _numpy(tcp_pose.p),
@@ -92,23 +93,25 @@ def _common(base: Any, actor: Any, goal_pos: FloatArray, grasped: FloatArray,
         "support_z": support_z,
         "task_success": success,
     }
+    return {name: value for name, value in signals.items() if value is not None}
 
 
-def pushcube_signals(base: Any, info: Info = None) -> SignalDict:
+def pushcube_signals(base: Any, info: Info = None, grasp: bool = True) -> SignalDict:
     """PushCube-v1: cube ``obj``, goal ``goal_region``; the cube rests on the table top (z = 0)."""
     n = int(base.num_envs)
     return _common(base, base.obj, _numpy(base.goal_region.pose.p),
-                   _grasped(base, base.obj, info, None), _rows(base.cube_half_size, n),
+                   _grasped(base, base.obj, info, None, grasp), _rows(base.cube_half_size, n),
                    _success(base, info))
 
 
-def stackcube_signals(base: Any, info: Info = None) -> SignalDict:
+def stackcube_signals(base: Any, info: Info = None, grasp: bool = True) -> SignalDict:
     """StackCube-v1: cube A onto cube B; goal and support height are cube B's top."""
     cube_b = _numpy(base.cubeB.pose.p)
     height = 2.0 * float(base.cube_half_size[2])
     stacked = cube_b + np.array([0.0, 0.0, height])
-    signals = _common(base, base.cubeA, stacked, _grasped(base, base.cubeA, info, "is_cubeA_grasped"),
-                      stacked[:, 2].copy(), _success(base, info))
+    grasped = _grasped(base, base.cubeA, info, "is_cubeA_grasped", grasp)
+    signals = _common(base, base.cubeA, stacked, grasped, stacked[:, 2].copy(),
+                      _success(base, info))
     signals["support_pos"] = cube_b
     return signals
 
@@ -116,8 +119,8 @@ def stackcube_signals(base: Any, info: Info = None) -> SignalDict:
 def box_rest_height(quat: FloatArray, half_sizes: tuple[float, float, float]) -> FloatArray:
     """Height of a box's centre above the plane it touches with its lowest point: ``sum_i h_i
     |z-component of body axis i|`` for unit quaternions ``[n, 4]`` (w, x, y, z)."""
-    return np.asarray(sum(h * np.abs(up_component(quat, axis)) for h, axis in zip(half_sizes, AXES)),
-                      dtype=np.float64)
+    heights = [h * np.abs(up_component(quat, axis)) for h, axis in zip(half_sizes, AXES)]
+    return np.asarray(sum(heights), dtype=np.float64)
 
 
 def _body_x(quat: FloatArray) -> FloatArray:
@@ -127,7 +130,7 @@ def _body_x(quat: FloatArray) -> FloatArray:
                     axis=1)
 
 
-def liftpegupright_signals(base: Any, info: Info = None) -> SignalDict:
+def liftpegupright_signals(base: Any, info: Info = None, grasp: bool = True) -> SignalDict:
     """LiftPegUpright-v1: the peg (box, long axis body x) should stand upright on the table."""
     peg = base.peg.pose
     centre, quat = _numpy(peg.p), _numpy(peg.q)
@@ -137,24 +140,24 @@ def liftpegupright_signals(base: Any, info: Info = None) -> SignalDict:
     lower = ends[np.arange(len(centre)), np.argmin(ends[:, :, 2], axis=1)]
     goal = np.concatenate([lower[:, :2], _rows(half_length, len(centre))[:, None]], axis=1)
     rest = box_rest_height(quat, (half_length, half_width, half_width))
-    return _common(base, base.peg, goal, _grasped(base, base.peg, info, None), rest,
+    return _common(base, base.peg, goal, _grasped(base, base.peg, info, None, grasp), rest,
                    _success(base, info))
 
 
-def placesphere_signals(base: Any, info: Info = None) -> SignalDict:
+def placesphere_signals(base: Any, info: Info = None, grasp: bool = True) -> SignalDict:
     """PlaceSphere-v1: the sphere into the bin; its resting centre in the bin is goal and
     receptacle (bin centre raised by the bottom block's half thickness and the radius, as
     ManiSkill's ``evaluate`` and dense reward)."""
     n = int(base.num_envs)
     radius = float(base.radius)
     rest = _numpy(base.bin.pose.p) + np.array([0.0, 0.0, float(base.block_half_size[0]) + radius])
-    signals = _common(base, base.obj, rest, _grasped(base, base.obj, info, "is_obj_grasped"),
+    signals = _common(base, base.obj, rest, _grasped(base, base.obj, info, "is_obj_grasped", grasp),
                       _rows(radius, n), _success(base, info))
     signals["receptacle_pos"] = rest.copy()
     return signals
 
 
-SIGNAL_FUNCTIONS: dict[str, Callable[[Any, Info], SignalDict]] = {
+SIGNAL_FUNCTIONS: dict[str, Callable[[Any, Info, bool], SignalDict]] = {
     "PushCube-v1": pushcube_signals,
     "StackCube-v1": stackcube_signals,
     "LiftPegUpright-v1": liftpegupright_signals,
@@ -162,16 +165,21 @@ SIGNAL_FUNCTIONS: dict[str, Callable[[Any, Info], SignalDict]] = {
 }
 
 
-def signals_from_env(task: str | TaskSpec, env: Any, info: Info = None) -> SignalDict:
+def signals_from_env(
+    task: str | TaskSpec, env: Any, info: Info = None, *, grasp: bool = True
+) -> SignalDict:
     """The signal dict (``name -> [num_envs, ...]`` float64) of ``env``'s current state.
 
     ``env`` is a ManiSkill env or any wrapper of one; ``info`` is the ``info`` that ``reset`` or
     ``step`` returned for this very state (its ``success`` and grasp flags are reused instead of
-    evaluating them again); without it ManiSkill's ``evaluate()`` is called.
+    evaluating them again); without it ManiSkill's ``evaluate()`` is called. ``grasp=False``
+    leaves ``grasped`` out where ManiSkill's ``evaluate`` does not compute it (PushCube,
+    LiftPegUpright): on the CPU backend ``agent.is_grasping`` costs about as much as a PushCube
+    physics step, and banks without ``Grasped`` / ``Released`` never read it.
     """
     spec = task_spec(task)
     base = getattr(env, "unwrapped", env)
     registered = getattr(getattr(base, "spec", None), "id", None)
     if registered is not None and registered != spec.env_id:
         raise ValueError(f"signals for {spec.env_id} asked of a {registered} env")
-    return SIGNAL_FUNCTIONS[spec.env_id](base, info)
+    return SIGNAL_FUNCTIONS[spec.env_id](base, info, grasp)

@@ -69,7 +69,7 @@ _ALIASES = {spec.bank: spec.env_id for spec in TASKS.values()}
 
 
 def task_spec(task: str | TaskSpec) -> TaskSpec:
-    """The spec of ``task``: a TaskSpec, an env id (``PushCube-v1``) or a bank name (``pushcube``)."""
+    """The spec of ``task``: a TaskSpec, an env id (``PushCube-v1``) or bank name (``pushcube``)."""
     if isinstance(task, TaskSpec):
         return task
     key = _ALIASES.get(task.lower(), task) if isinstance(task, str) else task

@@ -48,6 +48,8 @@ SEED_MASK = 0x7FFFFFFF
 
 FloatArray = npt.NDArray[np.float64]
 Batch = dict[str, Any]
+_OWN_INFO = ("success", "elapsed_steps")
+"""Info keys CpuVectorEnv returns itself; every other per-env ManiSkill info tensor is passed on."""
 
 
 def episode_seed(base_seed: int, env_index: int, episode: int) -> int:
@@ -67,6 +69,7 @@ class EnvConfig:
     obs_mode: str = OBS_MODE
     reward_mode: str = NATIVE_REWARD_MODE
     record_video_dir: str | None = None
+    grasp_flag: bool = True
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
 
 
@@ -115,6 +118,9 @@ class _WorkerEnvs:
         env = self.envs[0]
         return env.unwrapped.single_observation_space, env.unwrapped.single_action_space
 
+    def _signals(self, env: Any, info: Mapping[str, Any]) -> dict[str, FloatArray]:
+        return signals_from_env(self.config.env_id, env, info, grasp=self.config.grasp_flag)
+
     def _reset_one(self, j: int) -> tuple[Any, Mapping[str, Any]]:
         seed = episode_seed(self.base_seed, self.indices[j], self.episodes[j])
         return self.envs[j].reset(seed=seed)  # type: ignore[no-any-return]
@@ -131,7 +137,7 @@ class _WorkerEnvs:
         for j in range(len(self.envs)):
             o, info = self._reset_one(j)
             obs.append(_host(o))
-            signals.append(signals_from_env(self.config.env_id, self.envs[j], info))
+            signals.append(self._signals(self.envs[j], info))
             success.append(_host(info["success"]))
         return {"obs": np.concatenate(obs), "stl_signals": self._stack(signals),
                 "success": np.concatenate(success)}
@@ -143,7 +149,7 @@ class _WorkerEnvs:
         signals, reset_signals, extras = [], [], []
         for j, env in enumerate(self.envs):
             obs, reward, terminated, truncated, info = env.step(actions[j])
-            step_signals = signals_from_env(self.config.env_id, env, info)
+            step_signals = self._signals(env, info)
             terminated = _host(terminated).reshape(1).astype(bool)
             if self.config.ignore_terminations:
                 terminated = np.zeros(1, dtype=bool)
@@ -157,12 +163,12 @@ class _WorkerEnvs:
             rows["elapsed_steps"].append(_host(info["elapsed_steps"]).reshape(1))
             rows["done"].append(np.array([done]))
             extras.append({k: _host(v).reshape(1) for k, v in info.items()
-                           if isinstance(v, torch.Tensor) and k not in ("success", "elapsed_steps")})
+                           if isinstance(v, torch.Tensor) and k not in _OWN_INFO})
             signals.append(step_signals)
             if done:
                 self.episodes[j] += 1
                 obs, info = self._reset_one(j)
-                reset_signals.append(signals_from_env(self.config.env_id, env, info))
+                reset_signals.append(self._signals(env, info))
             else:
                 reset_signals.append(step_signals)
             rows["obs"].append(_host(obs))
@@ -224,6 +230,8 @@ class CpuVectorEnv:
         max_episode_steps: episode length (default: ManiSkill's registered one, ``TaskSpec``).
         control_mode, reward_mode, env_kwargs: passed to ``gym.make``; the native reward is
             ManiSkill's ``normalized_dense``.
+        grasp_flag: compute ``grasped`` where ManiSkill's ``evaluate`` does not (False skips
+            the CPU contact query, ~45 % of a PushCube step, for banks that never read it).
         start_method: multiprocessing start method (``forkserver`` or ``spawn``).
 
     ``reset(seed=None) -> (obs [N, obs_dim] float32, info)`` and
@@ -253,6 +261,7 @@ class CpuVectorEnv:
         reward_mode: str = NATIVE_REWARD_MODE,
         env_kwargs: Mapping[str, Any] | None = None,
         start_method: str = DEFAULT_START_METHOD,
+        grasp_flag: bool = True,
     ) -> None:
         self.task = task_spec(task)
         for name, value in (("num_envs", num_envs), ("num_workers", num_workers)):
@@ -271,7 +280,7 @@ class CpuVectorEnv:
             ignore_terminations=ignore_terminations, control_mode=control_mode,
             reward_mode=reward_mode,
             record_video_dir=None if record_video_dir is None else str(record_video_dir),
-            env_kwargs=dict(env_kwargs or {}),
+            grasp_flag=grasp_flag, env_kwargs=dict(env_kwargs or {}),
         )  # fmt: skip
         self.max_episode_steps = self.config.max_episode_steps
         context: Any = mp.get_context(start_method)
