@@ -9,8 +9,10 @@
 * ``stages.png`` — the backbone's furthest valid prefix ``b_t`` over every trajectory.
 
 The tables give every threshold and bound with its signal, rule, quantile and sample counts,
-every candidate's filter quantile and verdict (eq. 4), the reward definition, and the reward of
-every trajectory. Plots use matplotlib's Agg canvas directly (no pyplot state); every file is
+every candidate's filter quantile and verdict (eq. 4), the reward definition, the reward of
+every trajectory, and the ranking check a person can read before training: the ROC AUC of the
+return of held-out successes vs failures, with every misranked failure and the term that lifts
+it (:mod:`video2stl.ranking`). Plots use matplotlib's Agg canvas directly (no pyplot state); every file is
 written atomically.
 """
 
@@ -30,6 +32,7 @@ from video2stl.datasets import Trajectory, TrajectorySet
 from video2stl.filtering import recorded_split, robustness_on
 from video2stl.grounding.artifact import GroundedBank
 from video2stl.grounding.files import atomic_write_bytes, atomic_write_text
+from video2stl.ranking import ranking_check
 from video2stl.reward import EpisodeReward, evaluate_reward
 
 Progress = Callable[[str], None]
@@ -150,23 +153,23 @@ def _header(grounded: GroundedBank, data: TrajectorySet) -> list[str]:
     split = dataset.split
     lines = [
         f"# Video2STL report: bank `{grounded.bank}` ({grounded.domain})", "",
-        f"- Trajectories: `{dataset.path}` — {dataset.n_trajectories} trajectories, "
-        f"{dataset.n_successful} successful; fingerprint `{dataset.fingerprint[:16]}`",
+        (f"- Trajectories: `{dataset.path}` — {dataset.n_trajectories} trajectories, "
+        f"{dataset.n_successful} successful; fingerprint `{dataset.fingerprint[:16]}`"),
         f"- Task: {dataset.meta.get('task', '—')}, robot: {dataset.meta.get('robot', '—')}",
-        f"- Split of the successful trajectories (Sec. 4.3): seed {split['seed']}, fraction "
+        (f"- Split of the successful trajectories (Sec. 4.3): seed {split['seed']}, fraction "
         f"{split['fraction']} → D_ground {len(split['ground_indices'])}, D_filter "
         f"{len(split['filter_indices'])} (indices among the successful ones: "
-        f"{split['filter_indices']})",
+        f"{split['filter_indices']})"),
     ]
     if grounded.preset is not None:
         lines.append(f"- Locomotion preset: {grounded.preset.name} ({grounded.preset.table}, "
                      f"{grounded.preset.mode} mode)")
     config = grounded.config
     lines += [
-        f"- Quantiles: upper-bound thresholds Q{config.upper_quantile:g}, lower-bound "
+        (f"- Quantiles: upper-bound thresholds Q{config.upper_quantile:g}, lower-bound "
         f"Q{config.lower_quantile:g}; deadlines Q{config.deadline_quantile:g}, persistences "
         f"Q{config.persistence_quantile:g}; interaction phase {config.interaction_start:g}–"
-        f"{config.interaction_end:g} of the final displacement; warm-up {config.warmup_steps}",
+        f"{config.interaction_end:g} of the final displacement; warm-up {config.warmup_steps}"),
         "",
     ]
     return lines
@@ -206,8 +209,8 @@ def _candidates(grounded: GroundedBank) -> list[str]:
                 if summary.rule == "trajectory" else
                 f"per-step rolling outputs (window {summary.window}) after a warm-up of "
                 f"{summary.warmup_steps} steps, pooled")
-        lines += [f"Rule: keep iff Q{summary.alpha:g} of the {rule} is ≥ 0; semantics "
-                  f"{summary.semantics}; {summary.n_trajectories} held-out trajectories.", ""]
+        lines += [(f"Rule: keep iff Q{summary.alpha:g} of the {rule} is ≥ 0; semantics "
+                  f"{summary.semantics}; {summary.n_trajectories} held-out trajectories."), ""]
     rows = []
     for f in grounded.formulas:
         bounds = ", ".join(f"{k}={v}" for k, v in f.params.items()) or "—"
@@ -228,10 +231,10 @@ def _reward(grounded: GroundedBank, data: TrajectorySet,
         return []
     lines = [
         "## Two-timescale reward (Sec. 4.6)", "",
-        f"- r_t = λ_L r_local + λ_P r_progress with λ_L = {spec.lambda_local:g}, "
-        f"λ_P = {spec.lambda_progress:g} (eq. 6)",
-        f"- H_local = {spec.local_horizon} ({spec.local_horizon_rule}); smooth semantics "
-        f"Boltzmann(β_bool = {spec.beta_bool:g}, β_temporal = {spec.beta_temporal:g})",
+        (f"- r_t = λ_L r_local + λ_P r_progress with λ_L = {spec.lambda_local:g}, "
+        f"λ_P = {spec.lambda_progress:g} (eq. 6)"),
+        (f"- H_local = {spec.local_horizon} ({spec.local_horizon_rule}); smooth semantics "
+        f"Boltzmann(β_bool = {spec.beta_bool:g}, β_temporal = {spec.beta_temporal:g})"),
         f"- Backbone: {spec.backbone or 'none'}"
         + (f" with K = {spec.num_stages} stages" if spec.num_stages else "")
         + f" ({spec.backbone_rule})", "",
@@ -253,6 +256,42 @@ def _reward(grounded: GroundedBank, data: TrajectorySet,
     lines += ["### Reward on every trajectory", "", "- " + "; ".join(means), ""]
     return lines + _table(("trajectory", "success", "steps", "Σ r_t", "mean r_local",
                            "Σ r_progress", "final b_t"), rows)
+
+
+def _ranking(grounded: GroundedBank, data: TrajectorySet) -> list[str]:
+    """The ROC AUC check of :mod:`video2stl.ranking`: held-out successes vs failures."""
+    if grounded.reward is None:
+        return []
+    n_failed = sum(1 for t in data.trajectories if not t.success)
+    lines = ["## Return ranking before training (ROC AUC)", ""]
+    if n_failed == 0 or not grounded.dataset.split["filter_indices"]:
+        return lines + ["No failed or no held-out successful trajectories: no ranking check.", ""]
+    checks = [ranking_check(grounded, data), ranking_check(grounded, data, common_horizon=True)]
+    lines += [
+        ("Return R = Σ_t r_t (eq. 6) of every held-out successful trajectory (D_filter, not used "
+        "to fit any number) against every failed one; AUC = P(R_success > R_failure) + "
+        "P(tie)/2 (1 = every success ranks above every failure, 0.5 = chance). *Common horizon*:"
+        " every trajectory padded with its last state to the longest one, so that a trajectory "
+        "does not gain local reward from merely lasting longer."), "",
+    ]
+    lines += _table(("return", "horizon", "held-out successes", "failures", "ROC AUC",
+                     "failures above some held-out success"),
+                    [(c.label, c.horizon or "own length", len(c.held_out), len(c.failures),
+                      f"{c.auc:.3f}", len(c.misranked)) for c in checks])
+    for check in checks:
+        if not check.misranked:
+            continue
+        by_index = {s.index: s for s in check.scores}
+        lines += [f"### Misranked failures ({check.label})", ""]
+        rows = []
+        for m in check.misranked:
+            failure = by_index[m.failure]
+            rows.append((f"#{m.failure}", failure.mode or "—", _number(failure.ret),
+                         ", ".join(f"#{b} ({_number(by_index[b].ret)})" for b in m.beaten),
+                         m.reason))
+        lines += _table(("failure", "mode", "R", "held-out successes it beats (R)",
+                         "largest gain over them"), rows)
+    return lines
 
 
 def write_report(
@@ -280,6 +319,9 @@ def write_report(
                                          directory / "stages.png"))
     lines = _header(grounded, data) + _thresholds(grounded) + _bounds(grounded)
     lines += _candidates(grounded) + _reward(grounded, data, episodes)
+    if grounded.reward is not None:
+        say("rank held-out successes against failures")
+        lines += _ranking(grounded, data)
     lines += ["## Figures", ""]
     lines += [f"![{path.stem}]({path.name})" for path in figures] + [""]
     example_text = ", ".join(f"{label} trajectory #{index}" for label, index, _ in examples)

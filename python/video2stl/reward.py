@@ -3,11 +3,13 @@
 :func:`build_reward` turns a filtered bank into a reward definition recorded in the artifact:
 
 * ``Phi_local`` = kept candidates with ``span <= H_local`` (Sec. 4.6.1). ``H_local`` defaults
-  to the smallest span among the kept manipulation candidates (so ``Phi_local`` is never empty)
-  and to the largest for locomotion (every kept formula is local, as in the paper's locomotion
-  rewards);
+  (manipulation) to the largest span among the kept candidates other than the backbone, so
+  every kept formula feeds the local term or — the backbone — the progress term
+  (:data:`HORIZON_RULES`; docs/GROUNDING.md "Choices"), and to the largest for locomotion
+  (every kept formula is local, as in the paper's locomotion rewards);
 * normalisation scales ``s_i = Q_alpha(|rho_sp_i(W_t)|)`` over every step of every ``D_ground``
-  trajectory (default ``alpha = 0.5``), or the locomotion tables' ``s_i = 1``;
+  trajectory (default ``alpha = 0.1``, :data:`DEFAULT_SCALE_QUANTILE`), or the locomotion
+  tables' ``s_i = 1``;
 * weights ``w_i`` (1 unless a preset or the caller gives others, e.g. Qwen's phi6 = 0.70);
 * the backbone (Sec. 4.6.2, manipulation only unless named): the kept candidate the kernel's
   :class:`video2stl.PrefixMonitor` accepts as a nested sequence with the most stages, ties
@@ -32,12 +34,25 @@ import numpy.typing as npt
 import video2stl as v2s
 from video2stl.datasets import Trajectory, TrajectorySet
 from video2stl.filtering import default_semantics, grounded_formula, recorded_split
-from video2stl.grounding.artifact import FormulaRecord, GroundedBank, RewardRecord, ScaleRecord
+from video2stl.grounding.artifact import (
+    FormulaRecord,
+    GroundedBank,
+    RewardRecord,
+    ScaleRecord,
+)
 from video2stl.grounding.locomotion import preset
 from video2stl.grounding.margins import MarginModel, MarginStream
-from video2stl.grounding.quantiles import FloatArray, GroundingError, Sample, empirical_quantile
+from video2stl.grounding.quantiles import (
+    FloatArray,
+    GroundingError,
+    Sample,
+    empirical_quantile,
+)
 
-DEFAULT_SCALE_QUANTILE = 0.5
+DEFAULT_SCALE_QUANTILE = 0.1
+"""``alpha`` of the scales ``s_i = Q_alpha(|rho|)``: the paper's quantile (Sec. 4.4, eq. 4, and
+Sec. 4.6.1 leaves the scale's quantile unnamed); docs/GROUNDING.md "Choices" measures it against
+0.5 on the return ranking."""
 
 
 def _backbone_stages(record: FormulaRecord, predicates: Sequence[str]) -> int | None:
@@ -80,6 +95,27 @@ def _choose_backbone(
     return record, stages, "most stages, then the longest span, then bank order"
 
 
+HORIZON_RULES = ("all_but_backbone", "smallest", "largest")
+"""Rules for ``H_local`` (Sec. 4.6.1 leaves it open): ``all_but_backbone`` — the largest span
+among the kept candidates other than the backbone, so every kept formula feeds the local or the
+progress term; ``smallest`` — the smallest kept span (the first rule: on PushCube only phi4 and
+phi5 were local); ``largest`` — the largest kept span (every kept formula is local)."""
+
+
+def _local_horizon(spans: Mapping[str, int], backbone: str | None, rule: str) -> tuple[int, str]:
+    if rule == "smallest":
+        return min(spans.values()), "the smallest span among kept candidates"
+    if rule == "largest":
+        return max(spans.values()), "the largest span among kept candidates"
+    if rule == "all_but_backbone":
+        others = [span for candidate, span in spans.items() if candidate != backbone]
+        if not others:
+            return max(spans.values()), "the backbone's span (it is the only kept candidate)"
+        return max(others), ("the largest span among kept candidates other than the backbone "
+                             "(every kept formula feeds the local or the progress term)")
+    raise GroundingError(f"unknown local horizon rule {rule!r}; known: {list(HORIZON_RULES)}")
+
+
 def _scale(
     column: int, rolled: Sequence[FloatArray], q: float, candidate: str
 ) -> ScaleRecord:
@@ -107,8 +143,14 @@ def build_reward(
     scale_quantile: float = DEFAULT_SCALE_QUANTILE,
     weights: Mapping[str, float] | None = None,
     semantics: v2s.Boltzmann | None = None,
+    horizon_rule: str | None = None,
 ) -> GroundedBank:
-    """A copy of the filtered ``grounded`` with its :class:`RewardRecord` (see module docs)."""
+    """A copy of the filtered ``grounded`` with its :class:`RewardRecord` (see module docs).
+
+    ``horizon_rule`` picks ``H_local`` when ``local_horizon`` is not given (one of
+    :data:`HORIZON_RULES`; default ``all_but_backbone`` for manipulation, ``largest`` for
+    locomotion).
+    """
     kept = grounded.kept
     if not kept:
         raise GroundingError("no candidate passed the filter: nothing to build a reward on")
@@ -116,11 +158,15 @@ def build_reward(
         if not (np.isfinite(value) and value >= 0.0):
             raise GroundingError(f"{name} must be finite and >= 0, got {value}")
     spans = {r.candidate_id: r.span or 0 for r in kept}
+    model = MarginModel.from_artifact(grounded)
+    chosen_backbone, stages, backbone_rule = _choose_backbone(kept, model.predicates, backbone,
+                                                              grounded.domain)
     if local_horizon is None:
-        if grounded.domain == "locomotion":
-            local_horizon, rule = max(spans.values()), "the largest span among kept candidates"
-        else:
-            local_horizon, rule = min(spans.values()), "the smallest span among kept candidates"
+        chosen_rule = horizon_rule or ("largest" if grounded.domain == "locomotion"
+                                       else "all_but_backbone")
+        local_horizon, rule = _local_horizon(
+            spans, None if chosen_backbone is None else chosen_backbone.candidate_id,
+            chosen_rule)
     else:
         rule = "given by the user"
     if local_horizon < 0:
@@ -131,9 +177,6 @@ def build_reward(
             f"no kept candidate has span <= H_local = {local_horizon}; the smallest span is "
             f"{min(spans.values())}"
         )
-    model = MarginModel.from_artifact(grounded)
-    chosen_backbone, stages, backbone_rule = _choose_backbone(kept, model.predicates, backbone,
-                                                              grounded.domain)
     smooth = semantics or default_semantics(grounded)
     locomotion_preset = (preset(grounded.preset.name, grounded.preset.mode)
                          if grounded.preset is not None else None)

@@ -41,10 +41,22 @@ def test_reward_definition_follows_the_documented_rules(rewarded: GroundedBank) 
     spec = rewarded.reward
     assert spec is not None
     kept = {f.candidate_id: f.span or 0 for f in rewarded.kept}
+    assert spec.backbone == "sequence" and spec.num_stages == 3
+    # docs/GROUNDING.md "Choices": H_local is the largest kept span other than the backbone's.
+    assert spec.local_horizon == max(s for c, s in kept.items() if c != "sequence")
+    assert set(spec.local) == {c for c, span in kept.items() if span <= spec.local_horizon}
+    assert all(s.value > 0 and s.quantile == 0.1 for s in spec.scales.values())
+
+
+def test_smallest_span_horizon_rule_is_still_available(filtered: GroundedBank,
+                                                       data: TrajectorySet) -> None:
+    spec = build_reward(filtered, data, horizon_rule="smallest").reward
+    assert spec is not None
+    kept = {f.candidate_id: f.span or 0 for f in filtered.kept}
     assert spec.local_horizon == min(kept.values())
     assert set(spec.local) == {c for c, span in kept.items() if span <= spec.local_horizon}
-    assert spec.backbone == "sequence" and spec.num_stages == 3
-    assert all(s.value > 0 and s.quantile == 0.5 for s in spec.scales.values())
+    with pytest.raises(GroundingError, match="unknown local horizon rule"):
+        build_reward(filtered, data, horizon_rule="median")
 
 
 def _random_margins(rng: np.random.Generator, steps: int, envs: int, columns: int) -> np.ndarray:

@@ -18,6 +18,7 @@ no candidate passed the filter, ...); 2 bad input (a missing or malformed file o
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from video2stl.grounding.pipeline import ground_bank
 from video2stl.grounding.quantiles import GroundingError
 from video2stl.grounding.registry import DOMAINS, groundable_predicates
 from video2stl.report import write_report
-from video2stl.reward import build_reward
+from video2stl.reward import DEFAULT_SCALE_QUANTILE, HORIZON_RULES, build_reward
 from video2stl.spec.bank_models import bank_domain
 from video2stl.spec.banks import EMBEDDED_BANKS, embedded_path
 from video2stl.spec.loading import SpecFormatError, load_bank
@@ -78,7 +79,9 @@ def _ground(args: argparse.Namespace) -> int:
         deadline_quantile=args.deadline_quantile,
         persistence_quantile=args.persistence_quantile, warmup_steps=args.warmup_steps,
         split_fraction=args.split_fraction, split_seed=args.split_seed,
-        upright_axis=args.upright_axis,
+        upright_axis=args.upright_axis, static_samples=args.static_samples,
+        support_samples=args.support_samples, upright_quantile=args.upright_quantile,
+        upright_max=None if args.upright_max_deg is None else math.radians(args.upright_max_deg),
     )
     if args.preset is not None and domain != "locomotion":
         raise GroundingError(f"--preset applies to locomotion banks, this bank is {domain}")
@@ -109,7 +112,8 @@ def _filter_and_reward(args: argparse.Namespace, grounded: GroundedBank,
         return build_reward(filtered, data, local_horizon=args.local_horizon,
                             backbone=args.backbone, lambda_local=args.lambda_local,
                             lambda_progress=args.lambda_progress,
-                            scale_quantile=args.scale_quantile), None
+                            scale_quantile=args.scale_quantile,
+                            horizon_rule=args.horizon_rule), None
     except GroundingError as exc:
         return filtered, str(exc)
 
@@ -144,7 +148,8 @@ def _report(args: argparse.Namespace) -> int:
               file=sys.stderr)
         defaults = argparse.Namespace(alpha=None, warmup_steps=None, window=None,
                                       local_horizon=None, backbone=None, lambda_local=1.0,
-                                      lambda_progress=1.0, scale_quantile=0.5)
+                                      lambda_progress=1.0,
+                                      scale_quantile=DEFAULT_SCALE_QUANTILE, horizon_rule=None)
         grounded, problem = _filter_and_reward(defaults, grounded, data)
         if problem is not None:
             print(f"no reward section: {problem}", file=sys.stderr)
@@ -177,13 +182,16 @@ def _add_filter_options(parser: argparse.ArgumentParser) -> None:
                        "trajectory (the grounding's warm-up, 50)")
     group.add_argument("--window", type=int, help="locomotion: rolling window (largest span)")
     group = parser.add_argument_group("reward (Sec. 4.6)")
-    group.add_argument("--local-horizon", type=int, help="H_local (manipulation: smallest kept "
-                       "span; locomotion: largest)")
+    group.add_argument("--local-horizon", type=int, help="H_local (default: by --horizon-rule)")
+    group.add_argument("--horizon-rule", choices=HORIZON_RULES,
+                       help="H_local rule when --local-horizon is not given (manipulation: "
+                       "all_but_backbone; locomotion: largest)")
     group.add_argument("--backbone", help="candidate id of the long-horizon backbone")
     group.add_argument("--lambda-local", type=float, default=1.0, help="lambda_L (1)")
     group.add_argument("--lambda-progress", type=float, default=1.0, help="lambda_P (1)")
-    group.add_argument("--scale-quantile", type=float, default=0.5,
-                       help="alpha of s_i = Q_alpha(|rho|) over D_ground (0.5)")
+    group.add_argument("--scale-quantile", type=float, default=DEFAULT_SCALE_QUANTILE,
+                       help=f"alpha of s_i = Q_alpha(|rho|) over D_ground "
+                       f"({DEFAULT_SCALE_QUANTILE})")
 
 
 def register(subparsers: Any) -> None:
@@ -209,6 +217,16 @@ def register(subparsers: Any) -> None:
                             default=getattr(defaults, name), help=f"({getattr(defaults, name)})")
     ground.add_argument("--upright-axis", choices=("x", "y", "z"), default=defaults.upright_axis,
                         help="object body axis that Upright bounds (z)")
+    ground.add_argument("--static-samples", choices=("settled", "terminal"),
+                        default=defaults.static_samples,
+                        help=f"samples of Static's threshold ({defaults.static_samples})")
+    ground.add_argument("--support-samples", choices=("resting", "trajectory"),
+                        default=defaults.support_samples,
+                        help=f"samples of On_support's tolerance ({defaults.support_samples})")
+    ground.add_argument("--upright-quantile", type=float,
+                        help="quantile of the tilt for Upright's tolerance (--upper-quantile)")
+    ground.add_argument("--upright-max-deg", type=float,
+                        help="cap on Upright's tolerance in degrees, e.g. the tipping angle")
     ground.set_defaults(func=lambda a: _run("ground", a, _ground))
 
     filter_parser = subparsers.add_parser(

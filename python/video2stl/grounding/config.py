@@ -26,6 +26,20 @@ class GroundingConfig(BaseModel):
     * ``split_fraction`` / ``split_seed``: the D_ground / D_filter split of the successful
       trajectories (Sec. 4.3, 70/30).
     * ``upright_axis``: the object body axis whose tilt from world z ``Upright`` bounds.
+    * ``static_samples``: where ``Static``'s motion threshold is taken from — ``settled``: the
+      steps of each trajectory after the object was last moved at handling speed (the last step
+      above the Otsu split of its per-step motion; default), or ``terminal``: the whole terminal
+      phase (the first rule, which also samples the object still sliding out of the push, so
+      Static came out looser than Engaged; docs/GROUNDING.md "Choices").
+    * ``support_samples``: where ``On_support``'s height tolerance is taken from — ``resting``:
+      each trajectory's largest offset while the object rests on its support, i.e. after the
+      last grasped step, or over the whole trajectory if it was never grasped (default), or
+      ``trajectory``: over the whole trajectory (the first rule; the same for PushCube, but on
+      StackCube it admits cube A anywhere up to its lift height above cube B).
+    * ``upright_quantile`` / ``upright_max``: a tighter ``Upright`` tolerance — the quantile of
+      the tilt for ``delta_upright`` (default ``upper_quantile``) and a cap (rad) on it, e.g. the
+      object's tipping angle (paper Sec. 5.2 traces LiftPegUpright's failures to a tolerance of
+      15.9 deg above the 11.8 deg tipping angle).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -40,6 +54,10 @@ class GroundingConfig(BaseModel):
     split_fraction: float = Field(default=0.7, gt=0.0, lt=1.0)
     split_seed: int = Field(default=0, ge=0)
     upright_axis: Literal["x", "y", "z"] = "z"
+    static_samples: Literal["settled", "terminal"] = "settled"
+    support_samples: Literal["resting", "trajectory"] = "resting"
+    upright_quantile: float | None = Field(default=None, ge=0.0, le=1.0)
+    upright_max: float | None = Field(default=None, gt=0.0, le=3.141592653589793)
 
     @model_validator(mode="after")
     def _ordered_phase(self) -> GroundingConfig:

@@ -38,6 +38,7 @@ import numpy as np
 from video2stl.datasets import Trajectory
 from video2stl.grounding.config import GroundingConfig
 from video2stl.grounding.frames import SignalFrame
+from video2stl.grounding.locomotion import otsu_split
 from video2stl.grounding.predicates import (
     Atom,
     Domain,
@@ -219,6 +220,49 @@ class TrajectoryMaximum(SampleRule):
 
 
 @dataclass(frozen=True)
+class SettledSamples(SampleRule):
+    """The samples after the last step of the faster of the two classes of the trajectory's
+    values (Otsu's split, as the locomotion stance/swing rule): for the object's per-step motion,
+    the steps after it was last moved at handling speed — settling and at rest. ``m(0) = 0`` (no
+    previous sample) is left out; a constant signal contributes all its samples."""
+
+    def describe(self) -> str:
+        return ("samples after the last one above the per-trajectory Otsu split of the signal "
+                "(settled)")
+
+    def select(
+        self, trajectory: Trajectory, atom: Atom, values: FloatArray, config: GroundingConfig
+    ) -> FloatArray:
+        moving = values[1:]
+        split = otsu_split(moving)
+        if split is None:
+            return moving
+        return moving[int(np.flatnonzero(moving >= split)[-1]) + 1 :]
+
+
+@dataclass(frozen=True)
+class RestingMaximum(SampleRule):
+    """One value per trajectory: its largest value while the object rests on its support —
+    after the last grasped step for an object that was carried (no longer held up by the
+    gripper), over the whole trajectory for one that was never grasped (pushed along it)."""
+
+    def describe(self) -> str:
+        return ("per-trajectory maximum after the last grasped = 1 step (all samples if never "
+                "grasped)")
+
+    def select(
+        self, trajectory: Trajectory, atom: Atom, values: FloatArray, config: GroundingConfig
+    ) -> FloatArray:
+        flag = trajectory.signals.get("grasped")
+        start = 0
+        if flag is not None and np.any(flag == 1.0):
+            start = int(np.flatnonzero(flag == 1.0)[-1]) + 1
+        tail = values[start:]
+        return values[:0] if tail.size == 0 else np.asarray(tail.max(keepdims=True),
+                                                            dtype=np.float64)
+
+
+@dataclass(frozen=True)
 class WhileGrasped(SampleRule):
     """Samples where the grasp flag is set."""
 
@@ -358,9 +402,17 @@ class OnSupport(_Manipulation):
     roles = (("object",), ("support",))
     formula = "delta_z - |<0>_pos,z - support_z|"
 
+    def __init__(self, samples: str = "resting") -> None:
+        if samples not in ("resting", "trajectory"):
+            raise GroundingError(f"support samples must be 'resting' or 'trajectory', got "
+                                 f"{samples!r}")
+        self.samples = samples
+
     def terms(self, atom: Atom) -> Sequence[Term]:
+        rule: SampleRule = RestingMaximum() if self.samples == "resting" \
+            else TrajectoryMaximum()
         return (Term("delta_z", support_offset, f"|{atom.args[0]}_pos,z - support_z|", "upper",
-                     TrajectoryMaximum()),)
+                     rule),)
 
 
 class InReceptacle(_Manipulation):
@@ -378,10 +430,17 @@ class Static(_Manipulation):
     roles = (ROLES,)
     formula = "delta_static - ||<0>_pos,xy(t) - <0>_pos,xy(t-1)||_2"
 
+    def __init__(self, samples: str = "settled") -> None:
+        if samples not in ("settled", "terminal"):
+            raise GroundingError(f"static samples must be 'settled' or 'terminal', got "
+                                 f"{samples!r}")
+        self.samples = samples
+
     def terms(self, atom: Atom) -> Sequence[Term]:
         x = atom.args[0]
+        rule: SampleRule = SettledSamples() if self.samples == "settled" else TerminalPhase(0)
         return (Term("delta_static", motion, f"m(t) = ||{x}_pos,xy(t) - {x}_pos,xy(t-1)||_2",
-                     "upper", TerminalPhase(0)),)
+                     "upper", rule),)
 
 
 class Upright(_Manipulation):
@@ -389,15 +448,18 @@ class Upright(_Manipulation):
     roles = (("object",),)
     formula = "delta_upright - theta(t), theta = tilt of the body axis from world z"
 
-    def __init__(self, axis: str = "z") -> None:
+    def __init__(self, axis: str = "z", quantile: float | None = None,
+                 cap: float | None = None) -> None:
         if axis not in AXES:
             raise GroundingError(f"upright axis must be one of x, y, z, got {axis!r}")
         self.axis = axis
+        self.quantile = quantile
+        self.cap = cap
 
     def terms(self, atom: Atom) -> Sequence[Term]:
         return (Term("delta_upright", tilt(self.axis),
                      f"theta(t) = angle({self.axis}-axis of {atom.args[0]}_quat, world z)",
-                     "upper", TerminalPhase(0)),)
+                     "upper", TerminalPhase(0), quantile=self.quantile, cap=self.cap),)
 
 
 class Open(_Manipulation):
@@ -414,6 +476,7 @@ def manipulation_library(config: GroundingConfig) -> dict[str, TermPredicate]:
     """Every manipulation predicate definition, by name."""
     definitions: list[TermPredicate] = [
         Near(), Engaged(), Grasped(), Released(), Displaced(), TowardGoal(), AtGoal(),
-        OnSupport(), InReceptacle(), Static(), Upright(config.upright_axis), Open(),
+        OnSupport(config.support_samples), InReceptacle(), Static(config.static_samples),
+        Upright(config.upright_axis, config.upright_quantile, config.upright_max), Open(),
     ]
     return {d.name: d for d in definitions}

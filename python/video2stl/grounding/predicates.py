@@ -25,7 +25,12 @@ from video2stl.datasets import Trajectory
 from video2stl.grounding.artifact import ParameterRecord
 from video2stl.grounding.config import GroundingConfig
 from video2stl.grounding.frames import SignalFrame
-from video2stl.grounding.quantiles import FloatArray, GroundingError, Sample, empirical_quantile
+from video2stl.grounding.quantiles import (
+    FloatArray,
+    GroundingError,
+    Sample,
+    empirical_quantile,
+)
 
 Direction = Literal["upper", "lower"]
 Domain = Literal["manipulation", "locomotion"]
@@ -84,7 +89,9 @@ class Term:
     ``margin = (delta - f)/s`` (upper) or ``(f - delta)/s`` (lower), where ``delta`` is the
     parameter ``parameter`` and ``s`` the parameter ``scale`` (1 when ``scale`` is None). A term
     with ``fixed`` set has a constant threshold that is recorded but not fitted (the midpoint of
-    a 0/1 flag).
+    a 0/1 flag). ``quantile`` overrides the config's quantile for this term's direction, and an
+    upper-bound term's fitted threshold is capped at ``cap`` when given (the cap is recorded in
+    the parameter's rule).
     """
 
     parameter: str
@@ -94,6 +101,8 @@ class Term:
     rule: SampleRule
     scale: str | None = None
     fixed: float | None = None
+    quantile: float | None = None
+    cap: float | None = None
 
     def margin(self, frame: SignalFrame, atom: Atom, values: Mapping[str, float]) -> FloatArray:
         f = self.feature(frame, atom)
@@ -102,6 +111,8 @@ class Term:
         return raw / values[self.scale] if self.scale is not None else raw
 
     def default_quantile(self, config: GroundingConfig) -> float:
+        if self.quantile is not None:
+            return self.quantile
         return config.upper_quantile if self.direction == "upper" else config.lower_quantile
 
     def fit(
@@ -121,9 +132,13 @@ class Term:
         sample = Sample.pool(parts)
         q = self.default_quantile(config)
         value = empirical_quantile(sample, q, f"{self.parameter} of {atom.text}")
+        rule = self.rule.describe()
+        if self.cap is not None and self.direction == "upper":
+            rule += f"; capped at {self.cap:.6g} (Q{q:g} of the data: {value:.6g})"
+            value = min(value, self.cap)
         return ParameterRecord(
             name=self.parameter, value=value, signal=self.signal, direction=self.direction,
-            rule=self.rule.describe(), quantile=q, n_trajectories=sample.n_trajectories,
+            rule=rule, quantile=q, n_trajectories=sample.n_trajectories,
             n_samples=sample.n_samples, source="data",
         )
 
