@@ -1,12 +1,12 @@
 """Effect of the reward's grounding choices on the return ranking, per ManiSkill task.
 
-For every task's expert data (``results/maniskill/<task>/experts.h5``) the embedded bank is
-grounded, filtered and turned into a reward under each combination of the choices of
-docs/GROUNDING.md "Choices" — the ``Static`` sample rule (``terminal`` phase, the first rule, or
-the ``settled`` samples after the object last moved at handling speed), the ``H_local`` rule (``smallest`` kept span, the first rule, or
-``all_but_backbone``) and the scale quantile ``alpha`` of ``s_i = Q_alpha(|rho|)`` — and the
-ROC AUC of held-out successes vs failures (``video2stl.ranking``) is measured, as recorded and
-over a common horizon. Writes a Markdown table.
+For every task's expert data (``results/maniskill/<task>/experts.h5``, and the embedded
+PushCube data) the embedded bank is grounded, filtered and turned into a reward first with the
+first rules, then with each choice of docs/GROUNDING.md "Choices" added in turn (:data:`STEPS`:
+``Static`` on settled samples, ``On_support`` while resting, ``H_local`` = the largest span but
+the backbone's, scales ``Q0.10``), and the ROC AUC of held-out successes vs failures
+(``video2stl.ranking``) is measured, as recorded and over a common horizon. Writes a Markdown
+table.
 
 Usage::
 

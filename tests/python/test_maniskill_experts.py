@@ -1,0 +1,210 @@
+"""Expert collection (issue 7), the ROC AUC ranking check and the grounding choices it measures.
+
+The simulator tests (marked ``maniskill``) run the numpy-only scripted PushCube pusher for a few
+episodes, and — where mplib can run (numpy < 2) — one motion-planned StackCube episode pair.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_grounding_synthetic import pushcube_like
+
+from video2stl.datasets import Trajectory, TrajectorySet
+from video2stl.filtering import filter_bank
+from video2stl.grounding import GroundingConfig, GroundingError, ground_bank
+from video2stl.grounding.manipulation import RestingMaximum, SettledSamples
+from video2stl.grounding.predicates import Atom
+from video2stl.maniskill.peg import tipping_angle
+from video2stl.ranking import padded, ranking_check, roc_auc
+from video2stl.reward import build_reward
+
+PUSH_BANK = {
+    "reach": "F_[0,H_task](Near(effector,object) AND F_[0,h_engage](Engaged(effector,object)))",
+    "goal": "F_[0,H_task](Toward_goal(object) AND F_[0,h_goal](At_goal(object) AND "
+            "F_[0,h_settle](Static(object))))",
+    "support": "G_[0,H_task](On_support(object,support))",
+}
+
+
+def test_roc_auc_counts_pairs_and_ties() -> None:
+    assert roc_auc([3.0, 4.0], [1.0, 2.0]) == 1.0
+    assert roc_auc([1.0, 2.0], [3.0, 4.0]) == 0.0
+    assert roc_auc([1.0], [1.0]) == 0.5
+    # 0.9 and 0.8 beat both failures, 0.4 beats 0.3 only: 5 of 6 pairs.
+    assert roc_auc([0.9, 0.8, 0.4], [0.5, 0.3]) == pytest.approx(5 / 6)
+    # A tie counts half: (1 + 0.5 + 1 + 1) / 4.
+    assert roc_auc([2.0, 3.0], [1.0, 2.0]) == pytest.approx(0.875)
+    with pytest.raises(GroundingError, match="positive and negative"):
+        roc_auc([], [1.0])
+    with pytest.raises(GroundingError, match="finite"):
+        roc_auc([math.nan], [1.0])
+
+
+def test_padding_repeats_the_last_state() -> None:
+    trajectory = Trajectory(signals={"x": np.arange(3.0)[:, None] * np.ones((3, 2))},
+                            success=True, dt=0.05)
+    longer = padded(trajectory, 5)
+    np.testing.assert_array_equal(longer.signals["x"][:, 0], [0, 1, 2, 2, 2])
+    assert padded(trajectory, 3).length == 3
+    with pytest.raises(GroundingError, match="cannot pad"):
+        padded(trajectory, 2)
+
+
+@pytest.fixture(scope="module")
+def push_data() -> TrajectorySet:
+    return pushcube_like(successes=30, failures=8, seed=5)
+
+
+def test_ranking_check_scores_add_up_and_misranked_failures_are_real(
+        push_data: TrajectorySet) -> None:
+    grounded = build_reward(filter_bank(ground_bank(PUSH_BANK, push_data, bank_name="t",
+                                                    dataset_path="s"), push_data, alpha=0.0),
+                            push_data)
+    for common in (False, True):
+        check = ranking_check(grounded, push_data, common_horizon=common)
+        held = check.held_out
+        assert len(held) == len(grounded.dataset.split["filter_indices"])
+        assert len(check.failures) == 8
+        for score in check.scores:
+            assert sum(score.terms.values()) == pytest.approx(score.ret, abs=1e-9)
+        by_index = {s.index: s for s in check.scores}
+        expected = roc_auc([s.ret for s in held], [s.ret for s in check.failures])
+        assert check.auc == pytest.approx(expected)
+        for m in check.misranked:
+            assert not by_index[m.failure].success
+            assert m.beaten and all(by_index[b].held_out and by_index[b].ret < by_index[m.failure].ret
+                                    for b in m.beaten)
+        outranking = sum(1 for f in check.failures if any(s.ret < f.ret for s in held))
+        assert len(check.misranked) == outranking
+    assert check.horizon == max(t.length for t in push_data.trajectories)
+
+
+def _trajectory(motion: np.ndarray, grasped: np.ndarray, z: np.ndarray) -> Trajectory:
+    x = np.concatenate([[0.0], np.cumsum(motion)])
+    n = x.size
+    return Trajectory(signals={
+        "object_pos": np.stack([x, np.zeros(n), z[:n]], axis=1),
+        "effector_pos": np.zeros((n, 3)), "goal_pos": np.ones((n, 3)),
+        "grasped": grasped[:n], "support_z": np.zeros(n)}, success=True, dt=0.05)
+
+
+def test_static_threshold_comes_from_the_settled_steps() -> None:
+    # Pushed at 10 mm/step, braking through 4 and 2 mm, then at rest (0.1 mm jitter).
+    motion = np.array([0.01] * 6 + [0.004, 0.002] + [0.0001] * 5)
+    trajectory = _trajectory(motion, np.zeros(14), np.zeros(14))
+    values = np.concatenate([[0.0], motion])
+    chosen = SettledSamples().select(trajectory, Atom("Static", ("object",)), values,
+                                     GroundingConfig())
+    np.testing.assert_array_equal(chosen, motion[6:])
+    flat = SettledSamples().select(trajectory, Atom("Static", ("object",)), np.zeros(14),
+                                   GroundingConfig())
+    assert flat.size == 13
+
+
+def test_on_support_tolerance_is_taken_while_the_object_rests() -> None:
+    grasped = np.array([0.0] * 3 + [1.0] * 5 + [0.0] * 4)
+    offset = np.array([0.0, 0.0, 0.0, 0.02, 0.08, 0.1, 0.05, 0.001, 0.0002, 0.0003, 0.0, 0.0])
+    trajectory = _trajectory(np.zeros(11), grasped, offset)
+    atom = Atom("On_support", ("object", "support"))
+    chosen = RestingMaximum().select(trajectory, atom, offset, GroundingConfig())
+    np.testing.assert_array_equal(chosen, [0.0003])
+    pushed = _trajectory(np.zeros(11), np.zeros(12), offset)
+    assert RestingMaximum().select(pushed, atom, offset, GroundingConfig())[0] == 0.1
+
+
+def _tilting(final_deg: float, rng: np.random.Generator) -> Trajectory:
+    n = 30
+    tilt = np.radians(np.concatenate([np.linspace(90.0, final_deg, 20),
+                                      final_deg + rng.uniform(-1.0, 1.0, n - 20)]))
+    # Rotation about world y by the tilt: the body z axis makes angle `tilt` with world z.
+    quat = np.stack([np.cos(tilt / 2), np.zeros(n), np.sin(tilt / 2), np.zeros(n)], axis=1)
+    x = np.linspace(0.0, 0.2, n)
+    return Trajectory(signals={"object_pos": np.stack([x, np.zeros(n), np.zeros(n)], axis=1),
+                               "object_quat": quat, "effector_pos": np.zeros((n, 3)),
+                               "goal_pos": np.full((n, 3), 0.2), "grasped": np.zeros(n),
+                               "support_z": np.zeros(n)}, success=True, dt=0.05)
+
+
+def test_upright_tolerance_can_be_capped_at_the_tipping_angle() -> None:
+    rng = np.random.default_rng(2)
+    data = TrajectorySet(trajectories=[_tilting(float(rng.uniform(2.0, 16.0)), rng)
+                                       for _ in range(12)])
+    bank = {"up": "F_[0,H_task](Upright(object))"}
+
+    def tolerance(config: GroundingConfig) -> tuple[float, str]:
+        grounded = ground_bank(bank, data, bank_name="t", dataset_path="s", config=config)
+        parameter = grounded.predicates[0].parameters[0]
+        return parameter.value, parameter.rule
+
+    loose, _ = tolerance(GroundingConfig())
+    cap = tipping_angle(0.12, 0.025)
+    assert math.degrees(cap) == pytest.approx(11.768, abs=1e-3)
+    assert loose > cap
+    capped, rule = tolerance(GroundingConfig(upright_max=cap))
+    assert capped == pytest.approx(cap) and "capped at" in rule
+    median, _ = tolerance(GroundingConfig(upright_quantile=0.5))
+    assert median < loose
+    with pytest.raises(ValueError):
+        tipping_angle(0.0, 0.025)
+
+
+@pytest.mark.maniskill
+def test_scripted_pusher_collects_a_valid_dataset_with_provenance(tmp_path: Path) -> None:
+    pytest.importorskip("mani_skill", reason="mani_skill is not installed")
+    from video2stl.maniskill.experts import collect
+    from video2stl.maniskill.signals import STANDARD_NAMES
+
+    path = collect("PushCube-v1", tmp_path / "push.h5", successes=2, failures=1, seed=3,
+                   progress=lambda message: None)
+    data = TrajectorySet.load(path)
+    assert [t.success for t in data.trajectories] == [True, True, False]
+    meta = data.meta
+    assert meta["task"] == "PushCube-v1" and meta["seed"] == 3
+    assert meta["controller"] == "scripted_pusher" and meta["control_mode"] == "pd_ee_delta_pos"
+    assert {"mani-skill", "sapien", "numpy"} <= set(meta["versions"])
+    assert "collect PushCube-v1" in meta["command"]
+    kept = [a for a in meta["attempts"] if a["kept"]]
+    assert len(kept) == 3
+    for trajectory, attempt in zip(data.trajectories, kept, strict=True):
+        assert set(STANDARD_NAMES) <= set(trajectory.signals)
+        assert trajectory.meta["env_seed"] == attempt["env_seed"]
+        assert trajectory.meta["ended_by"] == "controller"
+        # The success flag is ManiSkill's at the last step, recorded in the signals too.
+        assert trajectory.signals["task_success"][-1] == float(trajectory.success)
+        assert trajectory.length == trajectory.meta["steps"] + 1 <= 60
+    assert data.trajectories[2].meta["mode"] == "misdirected"
+
+
+@pytest.mark.maniskill
+def test_planned_stack_cube_expert_succeeds_and_fails_on_request(tmp_path: Path) -> None:
+    pytest.importorskip("mani_skill", reason="mani_skill is not installed")
+    pytest.importorskip("mplib", reason="mplib is not installed")
+    if int(np.__version__.split(".")[0]) >= 2:
+        pytest.skip("mplib 0.1.1 crashes under numpy 2 (docs/MANISKILL_EXPERTS.md)")
+    from video2stl.maniskill.experts import collect
+
+    path = collect("StackCube-v1", tmp_path / "stack.h5", successes=1, failures=1, seed=1,
+                   progress=lambda message: None)
+    data = TrajectorySet.load(path)
+    assert [t.success for t in data.trajectories] == [True, False]
+    success = data.trajectories[0]
+    assert success.meta["final_phase"] == "retreat"
+    # Cube A ends on cube B (the goal signal is its stacked centre), released.
+    final = success.signals["object_pos"][-1] - success.signals["goal_pos"][-1]
+    assert np.linalg.norm(final) < 0.01 and success.signals["grasped"][-1] == 0.0
+
+
+def test_collect_refuses_the_planner_under_numpy_2(tmp_path: Path) -> None:
+    pytest.importorskip("mani_skill", reason="mani_skill is not installed")
+    if int(np.__version__.split(".")[0]) < 2:
+        pytest.skip("numpy < 2: the planned experts can run")
+    from video2stl.maniskill.experts import CollectionError, collect
+
+    with pytest.raises(CollectionError, match="numpy<2"):
+        collect("StackCube-v1", tmp_path / "x.h5", successes=1, failures=0)
+    with pytest.raises(ValueError, match="at least one episode"):
+        collect("PushCube-v1", tmp_path / "x.h5", successes=0, failures=0)
