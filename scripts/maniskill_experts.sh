@@ -44,5 +44,10 @@ if [[ "$step" == ground || "$step" == all ]]; then
     "$out/liftpegupright/experts.h5"
   video2stl report "$out/liftpegupright/grounded_bank_upright_tight.json" \
     "$out/liftpegupright/experts.h5" -o "$tight"
+  # PushCube with the first rules (docs/GROUNDING.md "Choices"), for the training ablation.
+  first="$out/pushcube/grounded_bank_first_rules.json"
+  video2stl ground pushcube "$out/pushcube/experts.h5" -o "$first" --static-samples terminal \
+    --support-samples trajectory
+  video2stl filter "$first" "$out/pushcube/experts.h5" --horizon-rule smallest --scale-quantile 0.5
   python3 scripts/maniskill_reward_choices.py --out "$out/reward_choices.md"
 fi
