@@ -35,7 +35,7 @@ from video2stl.spec.atomic_io import write_json_atomic
 def measure(args: argparse.Namespace, workers: int) -> dict[str, Any]:
     started = time.perf_counter()
     env: Any = CpuVectorEnv(args.task, args.num_envs, workers, seed=0,
-                            control_mode=args.control_mode)
+                            control_mode=args.control_mode, grasp_flag=args.grasp_flag)
     startup = time.perf_counter() - started
     if args.bank is not None:
         env = STLRewardWrapper(env, GroundedBank.load(args.bank), "stl")
@@ -60,7 +60,8 @@ def measure(args: argparse.Namespace, workers: int) -> dict[str, Any]:
         env.close()
     return {
         "task": args.task, "num_envs": args.num_envs, "num_workers": workers,
-        "control_mode": args.control_mode, "stl_reward": args.bank is not None,
+        "control_mode": args.control_mode, "grasp_flag": args.grasp_flag,
+        "stl_reward": args.bank is not None,
         "vector_steps": steps, "seconds": round(elapsed, 3),
         "env_steps_per_s": round(steps * args.num_envs / elapsed, 1),
         "stl_share_of_step_time": round(stl / elapsed, 4) if args.bank is not None else None,
@@ -78,6 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--warmup-steps", type=int, default=10)
     parser.add_argument("--control-mode", default="pd_joint_delta_pos")
+    parser.add_argument("--grasp-flag", action=argparse.BooleanOptionalAction, default=True,
+                        help="compute the grasped signal where evaluate() does not")
     parser.add_argument("--bank", type=Path, default=None, help="grounded bank JSON (STL reward)")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
