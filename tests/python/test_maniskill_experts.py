@@ -158,12 +158,12 @@ def test_scripted_pusher_collects_a_valid_dataset_with_provenance(tmp_path: Path
     from video2stl.maniskill.experts import collect
     from video2stl.maniskill.signals import STANDARD_NAMES
 
-    path = collect("PushCube-v1", tmp_path / "push.h5", successes=2, failures=1, seed=3,
+    path = collect("PushCube-v1", tmp_path / "push.h5", successes=2, failures=1, seed=0,
                    progress=lambda message: None)
     data = TrajectorySet.load(path)
     assert [t.success for t in data.trajectories] == [True, True, False]
     meta = data.meta
-    assert meta["task"] == "PushCube-v1" and meta["seed"] == 3
+    assert meta["task"] == "PushCube-v1" and meta["seed"] == 0
     assert meta["controller"] == "scripted_pusher" and meta["control_mode"] == "pd_ee_delta_pos"
     assert {"mani-skill", "sapien", "numpy"} <= set(meta["versions"])
     assert "collect PushCube-v1" in meta["command"]
@@ -177,6 +177,14 @@ def test_scripted_pusher_collects_a_valid_dataset_with_provenance(tmp_path: Path
         assert trajectory.signals["task_success"][-1] == float(trajectory.success)
         assert trajectory.length == trajectory.meta["steps"] + 1 <= 60
     assert data.trajectories[2].meta["mode"] == "misdirected"
+    # Seed 0 reproduces the first episodes of the committed data set bit for bit.
+    committed = Path(__file__).parents[2] / "results/maniskill/pushcube/experts.h5"
+    if committed.exists():
+        reference = TrajectorySet.load(committed).trajectories[:2]
+        for mine, theirs in zip(data.trajectories[:2], reference, strict=True):
+            assert mine.meta["env_seed"] == theirs.meta["env_seed"]
+            for name, value in theirs.signals.items():
+                np.testing.assert_array_equal(mine.signals[name], value)
 
 
 @pytest.mark.maniskill
