@@ -27,7 +27,11 @@ from video2stl.grounding.manipulation import up_component
 from video2stl.grounding.pipeline import ground_bank
 from video2stl.grounding.registry import groundable_predicates
 from video2stl.maniskill.reward_wrapper import STLRewardWrapper
-from video2stl.maniskill.signals import STANDARD_NAMES, signals_from_env
+from video2stl.maniskill.signals import (
+    STANDARD_NAMES,
+    reads_grasp_flag,
+    signals_from_env,
+)
 from video2stl.maniskill.tasks import (
     TASKS,
     registered_max_episode_steps,
@@ -79,6 +83,16 @@ def single_env(task: str, max_episode_steps: int | None = None, **overrides: Any
                        max_episode_steps=max_episode_steps or spec.max_episode_steps,
                        ignore_terminations=False, **overrides)
     return make_single_env(config)
+
+
+def test_grasp_flag_is_read_only_by_grasp_predicates(grounded: GroundedBank) -> None:
+    assert not reads_grasp_flag(grounded)
+    peg = REPO / "results" / "maniskill" / "liftpegupright" / "grounded_bank.json"
+    if peg.exists():  # phi2 = F(Grasped(object) AND F(Displaced(object)))
+        assert reads_grasp_flag(GroundedBank.load(peg))
+    with_grasp = grounded.model_copy(update={"predicates": [
+        grounded.predicates[0].model_copy(update={"name": "Released"}), *grounded.predicates[1:]]})
+    assert reads_grasp_flag(with_grasp)
 
 
 def test_task_specs_follow_the_registry_and_the_paper() -> None:
@@ -202,9 +216,10 @@ def test_placesphere_receptacle_is_the_resting_spot_in_the_bin() -> None:
 
 
 @pytest.fixture(scope="module")
-def pushing_env() -> Iterator[CpuVectorEnv]:
+def pushing_env(grounded: GroundedBank) -> Iterator[CpuVectorEnv]:
+    assert not reads_grasp_flag(grounded)  # the PushCube bank has no Grasped / Released
     env = CpuVectorEnv("PushCube-v1", num_envs=4, num_workers=2, seed=5,
-                       control_mode="pd_ee_delta_pos", max_episode_steps=100)
+                       control_mode="pd_ee_delta_pos", max_episode_steps=100, grasp_flag=False)
     yield env
     env.close()
 
@@ -380,8 +395,8 @@ def test_cpu_vector_env_matches_a_maniskill_env_step_for_step(
 ) -> None:
     ours = STLRewardWrapper(pushing_env, grounded, "stl+native")
     theirs = STLRewardWrapper(ManiSkillVectorEnv(SignalInfoWrapper(single_env(
-        "PushCube-v1", max_episode_steps=100, control_mode="pd_ee_delta_pos")), auto_reset=True),
-        grounded, "stl+native")
+        "PushCube-v1", max_episode_steps=100, control_mode="pd_ee_delta_pos"), grasp_flag=False),
+        auto_reset=True), grounded, "stl+native")
     obs, _ = ours.reset(seed=8)
     single_obs, _ = theirs.reset(seed=episode_seed(8, 0, 0))
     torch.testing.assert_close(obs[:1], single_obs, rtol=0, atol=0)
@@ -392,6 +407,7 @@ def test_cpu_vector_env_matches_a_maniskill_env_step_for_step(
         single_obs, single_reward, _, _, single_info = theirs.step(torch.from_numpy(action[:1]))
         torch.testing.assert_close(obs[:1], single_obs, rtol=0, atol=0)
         torch.testing.assert_close(reward[:1], single_reward, rtol=0, atol=1e-6)
+        assert set(single_info["stl_signals"]) == set(info["stl_signals"])
         for name, value in single_info["stl_signals"].items():
             np.testing.assert_array_equal(info["stl_signals"][name][:1], value)
     theirs.close()

@@ -41,12 +41,16 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from video2stl.grounding.artifact import GroundedBank
 from video2stl.grounding.manipulation import AXES, up_component
 from video2stl.maniskill.tasks import TaskSpec, task_spec
 
 FloatArray = npt.NDArray[np.float64]
 SignalDict = dict[str, FloatArray]
 Info = Mapping[str, Any] | None
+
+GRASP_PREDICATES = frozenset({"Grasped", "Released"})
+"""The manipulation predicates whose margins read the ``grasped`` signal."""
 
 STANDARD_NAMES = ("object_pos", "object_quat", "effector_pos", "effector_quat", "effector_vel",
                   "goal_pos", "grasped", "support_z", "task_success")
@@ -183,3 +187,8 @@ def signals_from_env(
     if registered is not None and registered != spec.env_id:
         raise ValueError(f"signals for {spec.env_id} asked of a {registered} env")
     return SIGNAL_FUNCTIONS[spec.env_id](base, info, grasp)
+
+
+def reads_grasp_flag(grounded: GroundedBank) -> bool:
+    """Whether the margins of ``grounded`` read ``grasped`` (else ``grasp=False`` is safe)."""
+    return any(record.name in GRASP_PREDICATES for record in grounded.predicates)

@@ -456,18 +456,21 @@ def _check_seed(seed: int) -> int:
 class SignalInfoWrapper(gym.Wrapper[Any, Any, Any, Any]):
     """Adds ``info["stl_signals"]`` (:func:`signals_from_env`) to ``reset`` and ``step`` of any
     ManiSkill env, CPU or GPU sim; put it under ``ManiSkillVectorEnv`` so that ``final_info``
-    carries the pre-reset signals of done envs."""
+    carries the pre-reset signals of done envs. ``grasp_flag`` as in :class:`CpuVectorEnv`."""
 
-    def __init__(self, env: Any, task: str | TaskSpec | None = None) -> None:
+    def __init__(
+        self, env: Any, task: str | TaskSpec | None = None, *, grasp_flag: bool = True
+    ) -> None:
         super().__init__(env)
         self.task = task_spec(task if task is not None else env.unwrapped.spec.id)
+        self.grasp_flag = grasp_flag
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
-        info["stl_signals"] = signals_from_env(self.task, self.env, info)
+        info["stl_signals"] = signals_from_env(self.task, self.env, info, grasp=self.grasp_flag)
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        info["stl_signals"] = signals_from_env(self.task, self.env, info)
+        info["stl_signals"] = signals_from_env(self.task, self.env, info, grasp=self.grasp_flag)
         return obs, reward, terminated, truncated, info
