@@ -96,8 +96,8 @@ def _ground(args: argparse.Namespace) -> int:
         config=GroundingConfig(upright_axis=spec.upright_axis),
     )
     filtered = filter_bank(grounded, data)
-    rewarded = build_reward(filtered, data, local_horizon=args.local_horizon,
-                            scale_quantile=args.scale_quantile)
+    options = {} if args.scale_quantile is None else {"scale_quantile": args.scale_quantile}
+    rewarded = build_reward(filtered, data, local_horizon=args.local_horizon, **options)
     rewarded.save(args.output)
     assert rewarded.reward is not None
     print(f"{spec.env_id}: {len(rewarded.kept)} of {len(rewarded.formulas)} candidates kept; "
@@ -120,12 +120,14 @@ def _train_config(args: argparse.Namespace) -> Any:
     if args.reward != "native" and bank is None:
         raise ValueError(f"--reward {args.reward} needs --bank GROUNDED.json (a grounded, "
                          f"filtered bank: `video2stl maniskill ground {args.task} DATA.h5`)")
+    method = args.method or _method(args.reward, bank)
     return TrainConfig(
         task=spec.env_id, reward_mode=args.reward,
         num_envs=args.num_envs or spec.num_envs, num_steps=args.num_steps or spec.rollout_steps,
         total_steps=args.total_steps or spec.total_env_steps, seed=args.seed,
         num_workers=args.num_workers or min(os.cpu_count() or 1, args.num_envs or spec.num_envs),
-        bank_path=bank, method=_method(args.reward, bank), ppo=ppo,
+        bank_path=bank, method=method,
+        bootstrap_at_done=args.bootstrap_at_done, ppo=ppo,
     )
 
 
@@ -194,6 +196,7 @@ def _evaluate_and_write(policy: Path, args: argparse.Namespace, train_wall: floa
                                  else record.get("wall_seconds", float("nan"))),
         eval_wall_seconds=eval_wall, machine=machine_description(device),
         git_commit=git_commit(), command=command_line(), train_config=config,
+        notes=_notes(config, record),
     ), policy, args.results_dir)
     print(f"{spec.env_id} {method}: success-once {100 * summary.success_once_mean:.1f} ± "
           f"{100 * summary.success_once_std:.1f} %, success-at-end "
@@ -204,6 +207,15 @@ def _evaluate_and_write(policy: Path, args: argparse.Namespace, train_wall: floa
         record_video(agent, spec.env_id, video, seed=args.eval_seed, device=device)
         print(f"wrote {video}")
     return EXIT_OK
+
+
+def _notes(config: dict[str, Any], record: dict[str, Any]) -> str:
+    """What differs from the paper's runs (appendix "Hyperparameters")."""
+    restarts = int(record.get("env_restarts", 0))
+    return (f"{config['num_envs']} CPU PhysX envs x {config['num_steps']} steps per update, "
+            f"stepped by {config['num_workers']} processes (paper: ManiSkill GPU simulation); "
+            f"bootstrap at done: {config['bootstrap_at_done']}; {restarts} resume(s) restarted "
+            f"the env episodes (no simulator state in the checkpoint)")
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -244,7 +256,8 @@ def _add_eval_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--eval-workers", type=int, help="evaluation processes (CPU count)")
     group.add_argument("--results-dir", type=Path, default=Path("results") / "maniskill",
                        help="results root (results/maniskill)")
-    group.add_argument("--method", help="results name (default: native or the bank's name)")
+    group.add_argument("--method", help="name of the run and its results file (default: "
+                       "native, the bank's name, or <bank>+native)")
     group.add_argument("--no-video", action="store_true", help="skip the rollout video")
 
 
@@ -268,8 +281,10 @@ def register(subparsers: Any) -> None:
     ground.add_argument("data", type=Path, help="trajectory file from `collect`")
     ground.add_argument("-o", "--output", type=Path, required=True, help="grounded bank JSON")
     ground.add_argument("--bank", help="candidate bank JSON (default: the task's embedded bank)")
-    ground.add_argument("--local-horizon", type=int, help="H_local (smallest kept span)")
-    ground.add_argument("--scale-quantile", type=float, default=0.5, help="(0.5)")
+    ground.add_argument("--local-horizon", type=int,
+                        help="H_local (default: the rule of docs/GROUNDING.md)")
+    ground.add_argument("--scale-quantile", type=float,
+                        help="alpha of the scales s_i (default: video2stl.reward's)")
     ground.set_defaults(func=lambda a: _run("ground", a, _ground))
 
     train = sub.add_parser("train", help="PPO on a task with the native or the STL reward")
@@ -306,6 +321,10 @@ def register(subparsers: Any) -> None:
     ppo.add_argument("--target-kl", type=float, default=0.1, help="(0.1; 0 disables)")
     ppo.add_argument("--update-epochs", type=int, default=8)
     ppo.add_argument("--num-minibatches", type=int, default=32)
+    ppo.add_argument("--bootstrap-at-done", choices=("truncated", "always"), default="truncated",
+                     help="bootstrap V(final_observation) for truncated episodes only "
+                     "(truncated), or also after success terminations as ManiSkill's baseline "
+                     "(always)")
     _add_eval_options(train)
     train.set_defaults(func=lambda a: _run("train", a, _train))
 

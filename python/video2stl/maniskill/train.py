@@ -4,7 +4,8 @@ One update collects ``num_envs x num_steps`` transitions (the paper's per-update
 for PushCube, 1024 x 50 for the others) and runs :func:`video2stl.maniskill.ppo.ppo_update`;
 ``total_steps // (num_envs * num_steps)`` updates are run, as ManiSkill's baseline counts them.
 The envs auto-reset done episodes on the same step (partial resets); a truncated episode is
-bootstrapped from the value of its pre-reset ``final_observation``, a terminated one is not.
+bootstrapped from the value of its pre-reset ``final_observation``, a terminated one is not
+(``bootstrap_at_done="always"`` bootstraps both, as ManiSkill's baseline does).
 
 A run lives in one directory: ``checkpoint.pt`` (written atomically after every update),
 ``progress.csv`` and TensorBoard events under ``tb/`` (one row / one set of scalars per update),
@@ -49,6 +50,10 @@ CHECKPOINT_NAME = "checkpoint.pt"
 POLICY_NAME = "policy.pt"
 PROGRESS_NAME = "progress.csv"
 REWARD_MODES = ("native", "stl", "stl+native")
+BOOTSTRAP_MODES = ("truncated", "always")
+"""Which ended episodes get ``V(final_observation)`` as their next value: only truncated ones
+(a terminated episode has none), or every one (ManiSkill's PPO baseline bootstraps at every
+done, success terminations included)."""
 
 
 class VectorEnv(Protocol):
@@ -79,11 +84,15 @@ class TrainConfig:
     num_workers: int = 1
     bank_path: str | None = None
     method: str = "native"
+    bootstrap_at_done: str = "truncated"
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
     def __post_init__(self) -> None:
         if self.reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {self.reward_mode!r}")
+        if self.bootstrap_at_done not in BOOTSTRAP_MODES:
+            raise ValueError(f"bootstrap_at_done must be one of {BOOTSTRAP_MODES}, got "
+                             f"{self.bootstrap_at_done!r}")
         if self.reward_mode != "native" and self.bank_path is None:
             raise ValueError(f"reward_mode {self.reward_mode!r} needs a grounded bank (bank_path)")
         for name in ("num_envs", "num_steps", "num_workers"):
@@ -243,6 +252,11 @@ class TrainResult:
 EnvFactory = Callable[[TrainConfig, torch.device], VectorEnv]
 
 
+def echo(line: str) -> None:
+    """Print a progress line at once (also when stdout is a pipe or a file)."""
+    print(line, flush=True)
+
+
 class Trainer:
     """Holds the learner state of one run; :meth:`run` executes updates."""
 
@@ -275,6 +289,7 @@ class Trainer:
         self.episodes = EpisodeTracker.zeros(config.num_envs)
         self.progress: list[dict[str, Any]] = []
         self.env_state_restored = False
+        self.env_restarts = 0
         obs, _ = env.reset(seed=config.seed)
         self.obs = obs.to(device=device, dtype=torch.float32)
 
@@ -299,6 +314,7 @@ class Trainer:
             "reward_seconds": self.reward_seconds_base + reward_seconds(self.env),
             "progress": list(self.progress),
             "env_state": get_state() if callable(get_state) else None,
+            "env_restarts": self.env_restarts,
             "git_commit": git_commit(),
         }
 
@@ -307,9 +323,12 @@ class Trainer:
             raise ValueError(f"checkpoint version {state.get('version')!r} is not "
                              f"{CHECKPOINT_VERSION}")
         saved = TrainConfig.from_dict(state["config"])
-        if replace(saved, total_steps=self.config.total_steps) != self.config:
+        same = replace(saved, total_steps=self.config.total_steps,
+                       num_workers=self.config.num_workers)
+        if same != self.config:
             raise ValueError(f"the checkpoint was written by a different run configuration: "
-                             f"{saved} vs {self.config} (only total_steps may change)")
+                             f"{saved} vs {self.config} (only total_steps and num_workers may "
+                             f"change)")
         self.agent.load_state_dict(state["agent"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.action_generator.set_state(state["action_generator"])
@@ -320,6 +339,7 @@ class Trainer:
         self.env_seconds = float(state["env_seconds"])
         self.reward_seconds_base = float(state["reward_seconds"]) - reward_seconds(self.env)
         self.progress = list(state["progress"])
+        self.env_restarts = int(state["env_restarts"])
         set_state = getattr(self.env, "set_state", None)
         if state["env_state"] is not None and callable(set_state):
             set_state(state["env_state"])
@@ -331,6 +351,7 @@ class Trainer:
             obs, _ = self.env.reset(seed=seed % 2**31)
             self.obs = obs.to(device=self.device, dtype=torch.float32)
             self.episodes = EpisodeTracker.zeros(self.config.num_envs)
+            self.env_restarts += 1
             print(f"resume: the env cannot restore its simulator state; episodes restart with "
                   f"reset(seed={seed % 2**31}) at global step {self.global_step}", flush=True)
 
@@ -345,7 +366,8 @@ class Trainer:
         return save_torch_atomic(self.run_dir / CHECKPOINT_NAME, self.state_dict())
 
     def save_policy(self) -> Path:
-        return save_policy(self.run_dir / POLICY_NAME, self.agent, self.config, self.global_step)
+        return save_policy(self.run_dir / POLICY_NAME, self.agent, self.config, self.global_step,
+                           wall_seconds=self.wall_seconds, env_restarts=self.env_restarts)
 
     # -- one update -------------------------------------------------------------------------
     def collect(self) -> dict[str, float]:
@@ -375,7 +397,8 @@ class Trainer:
                 buffer.rewards[t] = reward.reshape(-1)
                 buffer.dones[t] = done.to(self.device, torch.float32)
                 buffer.bootstrap[t] = 0.0
-                boot = truncated & ~terminated
+                boot = done if self.config.bootstrap_at_done == "always" else \
+                    truncated & ~terminated
                 if bool(boot.any()):
                     final_obs = torch.as_tensor(info["final_observation"]).to(
                         device=self.device, dtype=torch.float32)
@@ -419,7 +442,7 @@ class Trainer:
         return ppo_update(self.agent, self.optimizer, self.buffer, next_value, self.config.ppo,
                           self.shuffle_generator)
 
-    def run(self, deadline: float | None = None, log: Callable[[str], None] = print,
+    def run(self, deadline: float | None = None, log: Callable[[str], None] = echo,
             writer: Any = None) -> bool:
         """Run updates until the budget is spent (True) or until the next update, estimated
         to last as long as the previous one, would end after ``deadline`` (a
@@ -471,18 +494,21 @@ def _progress_line(row: Mapping[str, Any], config: TrainConfig) -> str:
     return text + f" | kl {row['approx_kl']:.3f}"
 
 
-def save_policy(path: Path, agent: Agent, config: TrainConfig, global_step: int) -> Path:
-    """The final weights, small enough to commit: agent state, dims, config, steps trained."""
+def save_policy(path: Path, agent: Agent, config: TrainConfig, global_step: int, *,
+                wall_seconds: float, env_restarts: int) -> Path:
+    """The final weights, small enough to commit: agent state, dims, config, steps trained,
+    training wall time and how many resumes restarted the env episodes."""
     return save_torch_atomic(path, {
         "agent": {k: v.cpu() for k, v in agent.state_dict().items()},
         "obs_dim": agent.obs_dim, "act_dim": agent.act_dim,
         "config": config.to_dict(), "global_step": global_step,
+        "wall_seconds": wall_seconds, "env_restarts": env_restarts,
     })
 
 
 def load_policy(path: Path, device: torch.device) -> tuple[Agent, dict[str, Any]]:
     """An :class:`Agent` from ``policy.pt`` or ``checkpoint.pt``, and the saved record."""
-    record: dict[str, Any] = torch.load(path, map_location=device, weights_only=False)
+    record: dict[str, Any] = torch.load(path, map_location="cpu", weights_only=False)
     for key in ("agent", "obs_dim", "act_dim", "config", "global_step"):
         if key not in record:
             raise ValueError(f"{path}: not a video2stl PPO policy (missing {key!r})")
@@ -504,7 +530,7 @@ def train(
     device: torch.device | None = None,
     resume: Path | None = None,
     max_wall_seconds: float | None = None,
-    log: Callable[[str], None] = print,
+    log: Callable[[str], None] = echo,
 ) -> TrainResult:
     """Train (or continue from ``resume``) until done or ``max_wall_seconds``; see module docs."""
     started = time.perf_counter()
@@ -521,7 +547,8 @@ def train(
     try:
         trainer = Trainer(config, env, device, run_dir)
         if resume is not None:
-            trainer.load_state_dict(torch.load(resume, map_location=device, weights_only=False))
+            # Generator states must stay CPU byte tensors; the rest moves on load.
+            trainer.load_state_dict(torch.load(resume, map_location="cpu", weights_only=False))
             log(f"resumed from {resume} at update {trainer.updates_done}, step "
                 f"{trainer.global_step}")
         log(f"{config.task} {config.method} ({config.reward_mode}): {config.num_envs} envs x "
