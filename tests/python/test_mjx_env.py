@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from test_grounding_synthetic import trot_like
 
 pytestmark = pytest.mark.mjx
 jax = pytest.importorskip("jax")
@@ -19,6 +20,8 @@ import mujoco
 from mujoco import mjx
 
 from video2stl.datasets import LOCOMOTION_SIGNALS
+from video2stl.filtering import filter_bank
+from video2stl.grounding import ground_bank, preset
 from video2stl.mjx.joystick_env import (
     FRAME_SIZE,
     JoystickConfig,
@@ -31,6 +34,9 @@ from video2stl.mjx.quadruped_model import (
     barkour_model_path,
 )
 from video2stl.mjx.signals import SignalLayout, locomotion_signals
+from video2stl.mjx.stl_reward import LocomotionSTLReward
+from video2stl.reward import build_reward
+from video2stl.spec.banks import load_embedded
 
 ENVS = 4
 HISTORY = 3
@@ -170,3 +176,32 @@ def test_env_rejects_bad_reward_configuration() -> None:
         JoystickEnv(reward_mode="stl")
     with pytest.raises(ValueError, match="lin_vel_x"):
         JoystickConfig(lin_vel_x=(1.0, 0.0))
+
+
+RETAINED = ("phi5", "phi6", "phi9", "phi10")
+"""The GPT-5.6 candidates the paper's filter kept (Appendix table ``tab:gpt_specs``)."""
+
+
+def test_stl_mode_feeds_the_signals_to_the_stl_reward() -> None:
+    data = trot_like(count=6, length=120, seed=5)
+    formulas = {c: str(f) for c, f in load_embedded("locomotion_gpt").formulas().items()
+                if c in RETAINED}
+    grounded = ground_bank(formulas, data, bank_name="gpt", dataset_path="synthetic",
+                           locomotion_preset=preset("gpt"))
+    reward = LocomotionSTLReward(build_reward(filter_bank(grounded, data, alpha=0.0), data))
+    env = JoystickEnv(config=JoystickConfig(obs_history=HISTORY), reward_mode="stl",
+                      stl_reward=reward)
+
+    @jax.jit
+    def reset_and_step(keys: Any, action: Any) -> tuple[Any, Any]:
+        first = jax.vmap(env.reset)(keys)
+        return first, jax.vmap(env.step)(first, action)
+
+    first, after = reset_and_step(jax.random.split(jax.random.PRNGKey(1), 2),
+                                  jnp.zeros((2, env.action_size)))
+    assert _shapes(after.info) == _shapes(first.info)
+    assert _shapes(after.metrics) == _shapes(first.metrics)
+    np.testing.assert_array_equal(np.asarray(after.info["stl"].steps), 1)
+    np.testing.assert_array_equal(np.asarray(after.reward), np.asarray(after.metrics["stl/reward"]))
+    assert np.all(np.isfinite(np.asarray(after.reward)))
+    assert {f"stl/{name}" for name in reward.term_names} <= set(after.metrics)

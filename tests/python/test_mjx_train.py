@@ -1,5 +1,5 @@
-"""Brax PPO end to end on the CPU (one small compile, reused through the persistent compilation
-cache for the resumed run), the jax.device_put_replicated shim, and the evaluation metrics on a
+"""Brax PPO end to end on the CPU (one small compile, found again in JAX's persistent compilation
+cache by the resumed run), the jax.device_put_replicated shim, and the evaluation metrics on a
 scripted rollout."""
 
 from __future__ import annotations
@@ -14,45 +14,27 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_grounding_synthetic import trot_like
 
 pytestmark = pytest.mark.mjx
 jax = pytest.importorskip("jax")
 pytest.importorskip("brax")
 pytest.importorskip("mujoco.mjx")
 
-from video2stl.filtering import filter_bank
-from video2stl.grounding import ground_bank, preset
 from video2stl.mjx.brax_compat import device_put_replicated, install
 from video2stl.mjx.evaluate import Rollouts, rollout_metrics, summarise
 from video2stl.mjx.joystick_env import JoystickConfig, JoystickEnv
 from video2stl.mjx.ppo_settings import PPOSettings
-from video2stl.mjx.stl_reward import LocomotionSTLReward
 from video2stl.mjx.train import CHECKPOINT, PROGRESS, load_params, train
-from video2stl.reward import build_reward
-from video2stl.spec.banks import load_embedded
 
 CHUNK = 8 * 5 * 4
 """Env steps of one PPO update of the tiny settings (batch 8 x unroll 5 x 4 minibatches)."""
 
 
-def _gpt_reward() -> LocomotionSTLReward:
-    """The paper's GPT-5.6 bank grounded with its preset on synthetic trot data."""
-    data = trot_like(count=6, length=120, seed=5)
-    formulas = {c: str(f) for c, f in load_embedded("locomotion_gpt").formulas().items()}
-    grounded = ground_bank(formulas, data, bank_name="gpt", dataset_path="synthetic",
-                           locomotion_preset=preset("gpt"))
-    return LocomotionSTLReward(build_reward(filter_bank(grounded, data, alpha=0.0), data))
-
-
-def test_ppo_with_the_stl_reward_checkpoints_and_resumes(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-) -> None:
+def test_ppo_checkpoints_and_resumes(tmp_path: Path) -> None:
     jax.config.update("jax_compilation_cache_dir", str(tmp_path / "xla_cache"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
-    env = JoystickEnv(config=JoystickConfig(obs_history=2), reward_mode="stl",
-                      stl_reward=_gpt_reward())
+    env = JoystickEnv(config=JoystickConfig(obs_history=2))
     settings = PPOSettings(num_timesteps=3 * CHUNK, num_envs=8, batch_size=8, unroll_length=5,
                            num_minibatches=4, num_updates_per_batch=1, episode_length=20,
                            policy_hidden=(16, 16), value_hidden=(16, 16),
@@ -62,7 +44,8 @@ def test_ppo_with_the_stl_reward_checkpoints_and_resumes(
     first = train(env, settings, run_dir, max_seconds=0.0, log=lines.append)
     assert not first.finished and first.env_steps == CHUNK
     params, meta = load_params(run_dir / CHECKPOINT)
-    assert meta["env_steps"] == CHUNK and meta["reward_mode"] == "stl"
+    assert meta["env_steps"] == CHUNK and meta["reward_mode"] == "heuristic"
+    assert meta["obs_history"] == 2
     progress = json.loads((run_dir / PROGRESS).read_text())
     assert progress["env_steps"] == CHUNK and not progress["finished"]
     assert any("time budget" in line for line in lines)

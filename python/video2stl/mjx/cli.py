@@ -44,12 +44,13 @@ def _model(args: argparse.Namespace) -> Any:
 
 
 def _env(args: argparse.Namespace, reward_mode: str = "heuristic", stl_reward: Any = None,
-         evaluation: bool = False) -> Any:
+         evaluation: bool = False, obs_history: int | None = None) -> Any:
     from video2stl.mjx.joystick_env import JoystickConfig, JoystickEnv
 
-    config = JoystickConfig(obs_history=args.obs_history)
+    config = JoystickConfig(obs_history=obs_history or args.obs_history or 15)
     if evaluation:
-        config = replace(config, command_resample_steps=0)
+        config = replace(config, command_resample_steps=0,
+                         init_joint_noise=args.init_joint_noise)
     return JoystickEnv(_model(args), config, reward_mode, stl_reward)  # type: ignore[arg-type]
 
 
@@ -104,6 +105,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    commit = _git_commit()
     if args.video:
         os.environ.setdefault("MUJOCO_GL", "egl")
     import jax
@@ -121,7 +123,7 @@ def _eval(args: argparse.Namespace) -> int:
 
     started = time.monotonic()
     params, meta = load_params(args.checkpoint)
-    env = _env(args, evaluation=True)
+    env = _env(args, evaluation=True, obs_history=meta.get("obs_history"))
     policy = make_inference(env, params, meta)
     results, recorded = evaluate_policy(env, policy, args.velocities, args.rollouts,
                                         args.steps, args.warmup, args.seed)
@@ -141,7 +143,8 @@ def _eval(args: argparse.Namespace) -> int:
         "train_runs": progress.get("runs", []),
         "eval_wall_seconds": time.monotonic() - started,
         "machine": f"{platform.node()}: {len(devices)} x {devices[0].device_kind}",
-        "git_commit": _git_commit(), "command_line": " ".join(sys.argv),
+        "init_joint_noise": args.init_joint_noise,
+        "git_commit": commit, "command_line": " ".join(sys.argv),
     }
     write_json_atomic(out / f"{args.method}.json", record)
     write_table(out / f"{args.method}.md", results, f"{args.method} ({record['env_steps']:,} "
@@ -167,14 +170,15 @@ def _experts(args: argparse.Namespace) -> int:
     from video2stl.mjx.experts import collect_experts
     from video2stl.mjx.train import load_params, make_inference
 
+    commit = _git_commit()
     params, meta = load_params(args.checkpoint)
-    env = _env(args, evaluation=True)
+    env = _env(args, evaluation=True, obs_history=meta.get("obs_history"))
     policy = make_inference(env, params, meta)
     provenance = {"policy_checkpoint": str(args.checkpoint),
                   "policy_env_steps": int(meta.get("env_steps", 0)),
                   "policy_reward_mode": meta.get("reward_mode"),
                   "model": str(_model(args) or "video2stl quadruped"),
-                  "git_commit": _git_commit()}
+                  "init_joint_noise": args.init_joint_noise, "git_commit": commit}
     data = collect_experts(env, policy, args.num, args.steps, seed=args.seed,
                            provenance=provenance)
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
@@ -191,9 +195,13 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="barkour (default), quadruped (the project's model) or an MJCF path")
     parser.add_argument("--menagerie", help="menagerie root or Barkour folder "
                                             "(default: $MENAGERIE_ROOT)")
-    parser.add_argument("--obs-history", type=int, default=15,
-                        help="observation frames stacked (15)")
+    parser.add_argument("--obs-history", type=int,
+                        help="observation frames stacked (train: 15; eval/experts: the "
+                             "checkpoint's)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--init-joint-noise", type=float, default=0.05,
+                        help="eval/experts: uniform joint offset (rad) at reset, so rollouts "
+                             "differ (0.05)")
 
 
 def _run(body: Any, args: argparse.Namespace) -> int:

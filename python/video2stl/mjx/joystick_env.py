@@ -108,6 +108,8 @@ class JoystickConfig:
     obs_history: int = 15
     fall_height: float = 0.18
     fall_up_z: float = 0.0
+    init_joint_noise: float = 0.0
+    """Half-width (rad) of the uniform offset added to every joint of the home pose at reset."""
     contact_clearance: float = 0.0015
     """Foot clearance (m) below which the heuristic terms count a foot as in contact."""
     scales: HeuristicScales = field(default_factory=HeuristicScales)
@@ -204,8 +206,12 @@ class JoystickEnv(PipelineEnv):  # type: ignore[misc]
         return self.reset_with_command(rng, self.sample_command(key))
 
     def reset_with_command(self, rng: jax.Array, command: jax.Array) -> State:
-        """Reset to the ``home`` pose with a given command (evaluation, expert rollouts)."""
-        data = self.pipeline_init(self._home_qpos, jnp.zeros(self.sys.nv), ctrl=self._home_ctrl)
+        """Reset to the ``home`` pose (plus ``init_joint_noise``) with a given command."""
+        rng, key = jax.random.split(rng)
+        noise = self.config.init_joint_noise
+        offset = jax.random.uniform(key, self._qpos_index.shape, minval=-noise, maxval=noise)
+        qpos = self._home_qpos.at[self._qpos_index].add(offset)
+        data = self.pipeline_init(qpos, jnp.zeros(self.sys.nv), ctrl=self._home_ctrl)
         zeros12 = jnp.zeros(self.sys.nu)
         info: dict[str, Any] = {
             "rng": rng,

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from video2stl.mjx import brax_compat
-from video2stl.mjx.joystick_env import JoystickEnv, domain_randomize
+from video2stl.mjx.joystick_env import FRAME_SIZE, JoystickEnv, domain_randomize
 from video2stl.mjx.ppo_settings import PPOSettings
 from video2stl.spec.atomic_io import write_json_atomic
 
@@ -120,7 +120,7 @@ def make_inference(env: JoystickEnv, params: Params, meta: Mapping[str, Any],
     """The policy ``(obs, key) -> (action, extras)`` of a checkpoint, for one env or a batch."""
     settings = PPOSettings(**_settings_fields(meta["settings"]))
     network = network_factory(settings)(
-        env.observation_size, env.action_size,
+        FRAME_SIZE * env.config.obs_history, env.action_size,
         preprocess_observations_fn=running_statistics.normalize,
     )
     policy: Callable[[jax.Array, jax.Array], Any] = ppo_networks.make_inference_fn(network)(
@@ -187,7 +187,8 @@ def train(
             return
         total = done_steps + step
         save_params(root / CHECKPOINT, params, {"env_steps": total, "settings": asdict(settings),
-                                                "reward_mode": env.reward_mode})
+                                                "reward_mode": env.reward_mode,
+                                                "obs_history": env.config.obs_history})
         state["steps"] = step
         progress["env_steps"] = total
         progress["wall_seconds"] = prior_wall + time.monotonic() - started
