@@ -45,5 +45,5 @@ def install(module: ModuleType = jax) -> bool:
     """
     if hasattr(module, "device_put_replicated"):
         return False
-    module.device_put_replicated = device_put_replicated
+    setattr(module, "device_put_replicated", device_put_replicated)  # noqa: B010
     return True
