@@ -19,7 +19,7 @@
 # Environment: MENAGERIE_ROOT (default ./.menagerie, holding google_barkour_vb/),
 # WORK (runs/gpu_brax), HEURISTIC_STEPS / STL_STEPS (env steps, default 60M each),
 # TRAIN_SECONDS (budget of one training step per call, default 240), CALL_SECONDS (stop
-# starting new steps after this many seconds of the call, default 500), STL_BACKEND (jax),
+# starting new steps after this many seconds of the call, default 550), STL_BACKEND (jax),
 # MODEL (barkour; "quadruped" = the project's small model, for a CPU smoke run) and extra
 # arguments TRAIN_ARGS / EXPERT_ARGS / EVAL_ARGS (e.g. tiny sizes for that smoke run).
 set -uo pipefail
@@ -30,7 +30,7 @@ RESULTS=${RESULTS:-results/brax/barkour_joystick}
 HEURISTIC_STEPS=${HEURISTIC_STEPS:-60000000}
 STL_STEPS=${STL_STEPS:-60000000}
 TRAIN_SECONDS=${TRAIN_SECONDS:-240}
-CALL_SECONDS=${CALL_SECONDS:-500}
+CALL_SECONDS=${CALL_SECONDS:-550}
 STL_BACKEND=${STL_BACKEND:-jax}
 MODEL=${MODEL:-barkour}
 read -r -a TRAIN_EXTRA <<< "${TRAIN_ARGS:-}"
@@ -96,7 +96,7 @@ fi
 
 # 3. Video2STL PPO with the GPT-5.6 bank
 share=()
-[ -f "$WORK/locomotion_gpt/stl_step_share.json" ] || share=(--measure-stl-share)
+[ -f "$WORK/locomotion_gpt/stl_step_share.json" ] || share=(--measure-stl-share --share-envs 8192)
 train locomotion_gpt "$STL_STEPS" --reward stl --bank "$WORK/locomotion_gpt.json" \
   --stl-backend "$STL_BACKEND" "${share[@]}" || exit 0
 
