@@ -17,17 +17,20 @@ def make_training_env(config: TrainConfig, device: torch.device) -> VectorEnv:
     """The training env of ``config``; tensors come back on ``device``."""
     from video2stl.maniskill.vector_env import CpuVectorEnv
 
-    env = CpuVectorEnv(config.task, config.num_envs, config.num_workers, seed=config.seed,
-                       device=device)
     if config.reward_mode == "native":
-        return env
+        # No STL signal is scored: skip the CPU grasp contact query.
+        return CpuVectorEnv(config.task, config.num_envs, config.num_workers, seed=config.seed,
+                            device=device, grasp_flag=False)
     from video2stl.grounding.artifact import GroundedBank
     from video2stl.maniskill.reward_wrapper import STLRewardWrapper
+    from video2stl.maniskill.signals import reads_grasp_flag
 
     assert config.bank_path is not None
+    bank = GroundedBank.load(config.bank_path)
+    env = CpuVectorEnv(config.task, config.num_envs, config.num_workers, seed=config.seed,
+                       device=device, grasp_flag=reads_grasp_flag(bank))
     try:
-        wrapped: VectorEnv = STLRewardWrapper(env, GroundedBank.load(config.bank_path),
-                                              config.reward_mode)
+        wrapped: VectorEnv = STLRewardWrapper(env, bank, config.reward_mode)
     except BaseException:
         env.close()
         raise
@@ -40,4 +43,4 @@ def make_eval_env(task: str, num_envs: int, num_workers: int,
     from video2stl.maniskill.vector_env import CpuVectorEnv
 
     return CpuVectorEnv(task, num_envs, min(num_workers, num_envs), ignore_terminations=True,
-                        device=device)
+                        device=device, grasp_flag=False)

@@ -205,10 +205,15 @@ def save_torch_atomic(path: Path, payload: Mapping[str, Any]) -> Path:
 
 
 def _tb_writer(directory: Path) -> Any:
+    """A TensorBoard writer: tensorboardX (the ``maniskill`` extra), else torch's own."""
     try:
         from tensorboardX import SummaryWriter
     except ImportError:
-        from torch.utils.tensorboard import SummaryWriter
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+        except ImportError as exc:
+            raise ImportError("TensorBoard logs need tensorboardX (pip install tensorboardX) "
+                              "or tensorboard") from exc
     return SummaryWriter(str(directory))
 
 
@@ -290,6 +295,7 @@ class Trainer:
         self.progress: list[dict[str, Any]] = []
         self.env_state_restored = False
         self.env_restarts = 0
+        self.git_commit = git_commit()
         obs, _ = env.reset(seed=config.seed)
         self.obs = obs.to(device=device, dtype=torch.float32)
 
@@ -315,7 +321,7 @@ class Trainer:
             "progress": list(self.progress),
             "env_state": get_state() if callable(get_state) else None,
             "env_restarts": self.env_restarts,
-            "git_commit": git_commit(),
+            "git_commit": self.git_commit,
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -543,7 +549,13 @@ def train(
         # The env workers take num_workers cores; more torch threads than the cores left only
         # contend with them (10x slower updates measured on 2 cores).
         torch.set_num_threads(max(1, (os.cpu_count() or 1) - config.num_workers))
-    env = make_env(config, device)
+    writer = _tb_writer(run_dir / "tb")  # before the envs: a missing package fails at once
+    try:
+        env = make_env(config, device)
+    except BaseException:
+        writer.close()
+        torch.set_num_threads(threads)
+        raise
     try:
         trainer = Trainer(config, env, device, run_dir)
         if resume is not None:
@@ -554,11 +566,7 @@ def train(
         log(f"{config.task} {config.method} ({config.reward_mode}): {config.num_envs} envs x "
             f"{config.num_steps} steps = {config.batch_size} per update, "
             f"{config.num_updates} updates, {config.num_workers} workers, device {device}")
-        writer = _tb_writer(run_dir / "tb")
-        try:
-            finished = trainer.run(deadline, log, writer)
-        finally:
-            writer.close()
+        finished = trainer.run(deadline, log, writer)
         checkpoint = trainer.save_checkpoint()
         policy = trainer.save_policy() if finished else None
         if not finished:
@@ -569,6 +577,7 @@ def train(
                            finished=finished, wall_seconds=trainer.wall_seconds,
                            env_state_restored=trainer.env_state_restored)
     finally:
+        writer.close()
         env.close()
         torch.set_num_threads(threads)
 
