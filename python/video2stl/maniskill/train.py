@@ -167,15 +167,21 @@ def reward_seconds(env: object) -> float:
     return float(getattr(env, "stl_seconds", 0.0))
 
 
-def git_commit(path: Path | None = None) -> str:
-    """The current commit of the repository holding this package (``unknown`` outside git)."""
-    where = path or Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True,
-                             text=True, check=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip()
+def git_commit() -> str:
+    """The commit the code runs at: ``$VIDEO2STL_GIT_COMMIT`` where set (a machine that has the
+    files but not the repository), else ``git rev-parse HEAD`` in this package's directory, then
+    in the working directory; ``unknown`` if none answers."""
+    given = os.environ.get("VIDEO2STL_GIT_COMMIT")
+    if given:
+        return given
+    for where in (Path(__file__).resolve().parent, Path.cwd()):
+        try:
+            out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True,
+                                 text=True, check=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            continue
+        return out.stdout.strip()
+    return "unknown"
 
 
 def machine_description(device: torch.device) -> str:
