@@ -61,7 +61,8 @@ python3 -c "import video2stl._core, jax, brax, mujoco.mjx; print('jax', jax.__ve
 [ "$MODEL" != barkour ] || [ -f "$MENAGERIE_ROOT/google_barkour_vb/scene_mjx.xml" ] || {
   log "Barkour vb not found under MENAGERIE_ROOT=$MENAGERIE_ROOT (carry .menagerie)"; exit 2; }
 
-# train NAME STEPS [extra train args...]: one budgeted training call; 0 when finished.
+# train NAME STEPS [extra train args...]: one budgeted training call; returns 0 when the run
+# is finished, 1 when it paused at a checkpoint (run the script again), 2 when it failed.
 train() {
   local name=$1 steps=$2; shift 2
   [ -f "$WORK/$name/FINISHED" ] && return 0
@@ -69,7 +70,7 @@ train() {
   [ "$budget" -gt "$TRAIN_SECONDS" ] && budget=$TRAIN_SECONDS
   if [ "$budget" -lt 60 ]; then log "no time left for $name this call; run again"; return 1; fi
   run "${V2S[@]}" brax train --model "$MODEL" --run-dir "$WORK/$name" --num-timesteps "$steps" \
-    --checkpoint-every 10000000 --max-seconds "$budget" "$@" "${TRAIN_EXTRA[@]}" || return 1
+    --checkpoint-every 10000000 --max-seconds "$budget" "$@" "${TRAIN_EXTRA[@]}" || return 2
   python3 -c "import json,sys; sys.exit(0 if json.load(open('$WORK/$name/progress.json'))['finished'] else 1)" \
     && touch "$WORK/$name/FINISHED" && return 0
   log "$name paused at its checkpoint; run this script again to continue"
@@ -77,7 +78,8 @@ train() {
 }
 
 # 1. heuristic PPO
-train heuristic "$HEURISTIC_STEPS" --reward heuristic || exit 0
+train heuristic "$HEURISTIC_STEPS" --reward heuristic
+rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
 
 # 2. experts, grounding and filtering (GPT-5.6 and Qwen presets, trot mode tables)
 if [ ! -f "$WORK/GROUNDED" ]; then
@@ -98,7 +100,8 @@ fi
 share=()
 [ -f "$WORK/locomotion_gpt/stl_step_share.json" ] || share=(--measure-stl-share --share-envs 8192)
 train locomotion_gpt "$STL_STEPS" --reward stl --bank "$WORK/locomotion_gpt.json" \
-  --stl-backend "$STL_BACKEND" "${share[@]}" || exit 0
+  --stl-backend "$STL_BACKEND" "${share[@]}"
+rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
 
 # 4. evaluation (paper protocol) with a short video each
 for method in heuristic locomotion_gpt; do
