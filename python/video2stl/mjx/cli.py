@@ -55,6 +55,10 @@ def _env(args: argparse.Namespace, reward_mode: str = "heuristic", stl_reward: A
 
 
 def _git_commit() -> str:
+    """``$VIDEO2STL_GIT_COMMIT`` (for copies of the tree without ``.git``), else ``git``'s HEAD."""
+    given = os.environ.get("VIDEO2STL_GIT_COMMIT")
+    if given:
+        return given
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                              check=True, cwd=Path(__file__).resolve().parent)
