@@ -5,7 +5,8 @@
 #   2. 50 trot-expert rollouts from it     -> $WORK/experts.h5
 #      grounding + filtering of the GPT-5.6 and Qwen banks with the paper's presets
 #                                          -> $WORK/locomotion_{gpt,qwen}.json (+ reports)
-#   3. Video2STL PPO with the GPT-5.6 bank -> $WORK/locomotion_gpt/checkpoint.pkl
+#   3. Video2STL PPO with the GPT-5.6 bank -> $WORK/locomotion_gpt/checkpoint.pkl (and Qwen's
+#      with BANKS="gpt qwen")
 #      (the STL term's share of the env step time measured first)
 #   4. the paper's evaluation of both      -> results/brax/barkour_joystick/<method>.{json,md}
 #                                             <method>_params.pkl, comparison.png, videos
@@ -20,6 +21,7 @@
 # WORK (runs/gpu_brax), HEURISTIC_STEPS / STL_STEPS (env steps, default 60M each),
 # TRAIN_SECONDS (budget of one training step per call, default 240), CALL_SECONDS (stop
 # starting new steps after this many seconds of the call, default 550), STL_BACKEND (jax),
+# BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both),
 # MODEL (barkour; "quadruped" = the project's small model, for a CPU smoke run) and extra
 # arguments TRAIN_ARGS / EXPERT_ARGS / EVAL_ARGS (e.g. tiny sizes for that smoke run).
 set -uo pipefail
@@ -32,6 +34,7 @@ STL_STEPS=${STL_STEPS:-60000000}
 TRAIN_SECONDS=${TRAIN_SECONDS:-240}
 CALL_SECONDS=${CALL_SECONDS:-550}
 STL_BACKEND=${STL_BACKEND:-jax}
+BANKS=${BANKS:-gpt}
 MODEL=${MODEL:-barkour}
 read -r -a TRAIN_EXTRA <<< "${TRAIN_ARGS:-}"
 read -r -a EXPERT_EXTRA <<< "${EXPERT_ARGS:-}"
@@ -96,15 +99,17 @@ if [ ! -f "$WORK/GROUNDED" ]; then
   touch "$WORK/GROUNDED"
 fi
 
-# 3. Video2STL PPO with the GPT-5.6 bank
-share=()
-[ -f "$WORK/locomotion_gpt/stl_step_share.json" ] || share=(--measure-stl-share --share-envs 8192)
-train locomotion_gpt "$STL_STEPS" --reward stl --bank "$WORK/locomotion_gpt.json" \
-  --stl-backend "$STL_BACKEND" "${share[@]}"
-rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
+# 3. Video2STL PPO with each bank of $BANKS (default: the GPT-5.6 bank)
+for bank in $BANKS; do
+  share=()
+  [ -f "$WORK/locomotion_$bank/stl_step_share.json" ] || share=(--measure-stl-share --share-envs 8192)
+  train "locomotion_$bank" "$STL_STEPS" --reward stl --bank "$WORK/locomotion_$bank.json" \
+    --stl-backend "$STL_BACKEND" "${share[@]}"
+  rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
+done
 
 # 4. evaluation (paper protocol) with a short video each
-for method in heuristic locomotion_gpt; do
+for method in heuristic $(for bank in $BANKS; do echo "locomotion_$bank"; done); do
   [ -f "$WORK/EVAL_$method" ] && continue
   if [ "$(left)" -lt 100 ]; then log "no time left to evaluate $method; run again"; exit 0; fi
   run "${V2S[@]}" brax eval --model "$MODEL" --checkpoint "$WORK/$method/checkpoint.pkl" \
