@@ -353,6 +353,8 @@ class Trainer:
         self.progress = list(state["progress"])
         self.env_restarts = int(state["env_restarts"])
         set_state = getattr(self.env, "set_state", None)
+        if self.updates_done >= self.config.num_updates:
+            return  # a finished run: nothing will be collected, the envs stay as they are
         if state["env_state"] is not None and callable(set_state):
             set_state(state["env_state"])
             self.obs = state["obs"].to(self.device)
