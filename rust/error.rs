@@ -89,6 +89,12 @@ pub enum Error {
         /// The rejected value, as text.
         value: String,
     },
+    /// A formula tree nests deeper than [`crate::formula::MAX_DEPTH`] operators.
+    #[error("the formula nests deeper than {limit} operators, the nesting limit")]
+    TooDeep {
+        /// The limit.
+        limit: usize,
+    },
     /// A formula is not of the nested-sequence backbone shape a prefix monitor needs.
     #[error("not a nested-sequence backbone: {reason} (at {subformula})")]
     NotABackbone {

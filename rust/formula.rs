@@ -9,6 +9,14 @@ use std::fmt;
 
 use crate::error::{Error, Result};
 
+/// The deepest operator nesting a formula may have (an atom is depth 0, `NOT a` depth 1).
+///
+/// Every walk over a formula tree (parsing, compilation, the canonical text, the Python tree
+/// tuples) recurses once per level, so this bounds their stack use; real specifications nest
+/// fewer than ten levels. The parser refuses deeper text with a parse error, and
+/// [`Formula::new`] refuses deeper trees built in code.
+pub const MAX_DEPTH: usize = 256;
+
 /// One end of a temporal interval.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub enum Bound {
@@ -103,6 +111,26 @@ impl Node {
 
     fn is_compound(&self) -> bool {
         matches!(self, Node::And(_) | Node::Or(_) | Node::Implies(..))
+    }
+
+    /// The operator depth (an atom is 0), computed without recursion; counting stops as soon as
+    /// it exceeds `cap`, so an over-deep tree costs no more than `cap` levels to refuse.
+    fn depth_capped(&self, cap: usize) -> usize {
+        let mut deepest = 0;
+        let mut todo = vec![(self, 0usize)];
+        while let Some((node, depth)) = todo.pop() {
+            deepest = deepest.max(depth);
+            if deepest > cap {
+                break;
+            }
+            match node {
+                Node::Pred { .. } => {}
+                Node::Not(c) | Node::Temporal { child: c, .. } => todo.push((c, depth + 1)),
+                Node::And(cs) | Node::Or(cs) => todo.extend(cs.iter().map(|c| (c, depth + 1))),
+                Node::Implies(l, r) => todo.extend([(&**l, depth + 1), (&**r, depth + 1)]),
+            }
+        }
+        deepest
     }
 
     fn visit<'a>(&'a self, out: &mut impl FnMut(&'a Node)) {
@@ -227,8 +255,12 @@ pub struct Formula {
 }
 
 impl Formula {
-    /// Wraps a tree, checking that every interval with known bounds is ordered.
+    /// Wraps a tree, checking that it nests at most [`MAX_DEPTH`] operators deep and that every
+    /// interval with known bounds is ordered.
     pub fn new(root: Node) -> Result<Self> {
+        if root.depth_capped(MAX_DEPTH) > MAX_DEPTH {
+            return Err(Error::TooDeep { limit: MAX_DEPTH });
+        }
         root.check_intervals()?;
         Ok(Formula { root })
     }

@@ -43,7 +43,7 @@ mod python;
 
 pub use batch::Dims;
 pub use error::{Error, Result};
-pub use formula::{Bound, Formula, Node, TemporalOp};
+pub use formula::{Bound, Formula, Node, TemporalOp, MAX_DEPTH};
 pub use monitor::RollingMonitor;
 pub use prefix::{Backbone, PrefixMonitor};
 pub use program::{Program, Semantics};
