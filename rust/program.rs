@@ -304,7 +304,9 @@ impl Program {
     /// For every instruction, relative to the position a root is read at: the offsets
     /// `[lo, hi]` of the positions its parents read, the smallest offset `lo_read` at which a
     /// parent's own needed range starts (so the child's values are handed over from there),
-    /// and its span.
+    /// and its span. `lo` is `usize::MAX` for an instruction no root reads; the offsets of one
+    /// that is read saturate at `usize::MAX - 1` (far past any trace), so an interval bound
+    /// near `u64::MAX` cannot pass for that marker.
     pub(crate) fn reach(&self) -> Reach {
         let n = self.instrs.len();
         let (mut lo, mut hi) = (vec![usize::MAX; n], vec![0usize; n]);
@@ -319,7 +321,7 @@ impl Program {
             }
             let (l, h) = (lo[i], hi[i]);
             let mut raise = |c: usize, dl: usize, dh: usize| {
-                lo[c] = lo[c].min(l.saturating_add(dl));
+                lo[c] = lo[c].min(l.saturating_add(dl).min(usize::MAX - 1));
                 hi[c] = hi[c].max(h.saturating_add(dh));
                 lo_read[c] = lo_read[c].min(l);
             };
