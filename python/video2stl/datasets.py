@@ -33,6 +33,8 @@ import h5py
 import numpy as np
 import numpy.typing as npt
 
+from video2stl.errors import Video2STLError
+
 FORMAT_NAME = "video2stl-trajectories"
 FORMAT_VERSION = 1
 
@@ -79,7 +81,7 @@ compact group and chunk indexes, about 4x smaller than the 1.8-compatible layout
 FloatArray = npt.NDArray[np.float64]
 
 
-class DatasetError(ValueError):
+class DatasetError(Video2STLError, ValueError):
     """A trajectory or trajectory file that breaks the format; the message names where."""
 
 

@@ -16,10 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from video2stl.errors import Video2STLError
+
 FloatArray = npt.NDArray[np.float64]
 
 
-class GroundingError(ValueError):
+class GroundingError(Video2STLError, ValueError):
     """Grounding cannot proceed; the message names the predicate, signal, symbol or trajectory."""
 
 

@@ -18,12 +18,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from video2stl.errors import Video2STLError
 from video2stl.spec.atomic_io import write_json_atomic
 
 DEFAULT_CACHE_DIR_ENV = "VIDEO2STL_CACHE_DIR"
 
 
-class OfflineCacheMiss(LookupError):
+class OfflineCacheMiss(Video2STLError, LookupError):
     """Offline mode needed a response that the cache does not hold."""
 
 

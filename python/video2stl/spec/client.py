@@ -23,11 +23,13 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any, Literal
 
+from video2stl.errors import Video2STLError
+
 ResponseFormat = Literal["none", "json_object", "json_schema"]
 DEFAULT_BASE_URL = "https://api.openai.com/v1"
 
 
-class ClientError(RuntimeError):
+class ClientError(Video2STLError, RuntimeError):
     """The chat-completions endpoint could not give a usable reply."""
 
 

@@ -14,12 +14,13 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from video2stl.errors import Video2STLError
 from video2stl.spec.bank_models import BANK_MODELS, Bank
 from video2stl.spec.ontology import DOMAINS, Domain, as_domain
 from video2stl.spec.trace_models import TRACE_MODELS, Trace
 
 
-class SpecFormatError(ValueError):
+class SpecFormatError(Video2STLError, ValueError):
     """A trace or bank document is malformed: bad JSON, a schema violation, an unknown domain."""
 
 

@@ -21,6 +21,7 @@ from typing import Any, Generic, TypeVar
 
 from pydantic import ValidationError
 
+from video2stl.errors import Video2STLError
 from video2stl.spec.bank_models import Bank, Candidate
 from video2stl.spec.cache import (
     OfflineCacheMiss,
@@ -44,7 +45,7 @@ from video2stl.spec.video import FrameSampling, file_sha256, sample_frames
 T = TypeVar("T")
 
 
-class StageError(RuntimeError):
+class StageError(Video2STLError, RuntimeError):
     """A stage got no acceptable reply after one re-ask; ``errors`` holds each attempt's error."""
 
     def __init__(self, stage: str, domain: str, errors: list[str]) -> None:
@@ -55,7 +56,7 @@ class StageError(RuntimeError):
         super().__init__(f"{stage} ({domain}): the VLM reply was rejected after one re-ask:\n{listing}")
 
 
-class ReplyRejected(ValueError):
+class ReplyRejected(Video2STLError, ValueError):
     """One reply failed parsing, schema validation or the ontology checks (the message says where)."""
 
 
@@ -233,7 +234,7 @@ def run_stage2(
         if reject_candidates and report.rejected:
             raise ReplyRejected(
                 "some candidates break the grammar rules:\n"
-                + "\n".join(v.reason or "" for v in report.rejected)
+                + "\n".join(f"{v.candidate_id}: {v.reason}" for v in report.rejected)
             )
         return BankOutcome(bank, report)
 

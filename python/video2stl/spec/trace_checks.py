@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import video2stl as v2s
+from video2stl.errors import Video2STLError
 from video2stl.spec.formula_tree import atom_args
 from video2stl.spec.ontology import Domain, Ontology, atom_text, ontology_for
 from video2stl.spec.trace_models import LocomotionTrace, ManipulationTrace, Trace
@@ -35,7 +36,7 @@ class Atom:
         return atom_text(self.name, self.args)
 
 
-class AtomSyntaxError(ValueError):
+class AtomSyntaxError(Video2STLError, ValueError):
     """A string that should hold exactly one atom does not."""
 
 
