@@ -6,6 +6,7 @@ import json
 import random
 
 import pytest
+
 import video2stl as v2s
 from video2stl.spec.bank_models import LocomotionBank, ManipulationBank
 from video2stl.spec.banks import EMBEDDED_BANKS, embedded_path, load_embedded
@@ -75,7 +76,7 @@ def test_paper_verdicts_are_reproduced() -> None:
     }
     gpt = load_embedded("locomotion_gpt").report.verdict("phi11")
     assert gpt.violations[0].token == "Periodic_leg_motion"
-    assert gpt.reason is not None and gpt.reason.startswith("phi11: ungrounded:")
+    assert gpt.reason is not None and gpt.reason.startswith("ungrounded:")
     qwen = load_embedded("locomotion_qwen").report.verdict("phi11")
     assert qwen.violations[0].token == "OR"
     assert qwen.reason is not None and "position 29" in qwen.reason

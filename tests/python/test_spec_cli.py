@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
 from video2stl.cli import main
 from video2stl.spec.banks import embedded_path
 
@@ -56,7 +57,7 @@ def test_validate_embedded_bank_json(capsys: pytest.CaptureFixture[str]) -> None
     rows = json.loads(out)
     assert len(rows) == 15 and set(rows[0]) == {"candidate_id", "status", "reason"}
     assert [r["candidate_id"] for r in rows if r["status"] == "rejected"] == ["phi11"]
-    assert rows[10]["reason"].startswith("phi11: disjunction:")
+    assert rows[10]["reason"].startswith("disjunction:")
     assert all(r["reason"] is None for r in rows if r["status"] == "ok")
 
 
@@ -67,7 +68,7 @@ def test_strict_exit_code(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 0
     assert out.splitlines()[-1] == "8 ok, 0 rejected (manipulation, manipulation-ontology/1)"
     code, out, _ = _run(capsys, "validate", "locomotion_gpt")
-    assert code == 0 and "phi11: rejected: phi11: ungrounded" in out
+    assert code == 0 and "phi11: rejected: ungrounded" in out
 
 
 def test_malformed_files_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -96,7 +97,7 @@ def test_validate_against_a_trace(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert verdicts["phi5"]["status"] == "ok"
     assert verdicts["phi13"]["status"] == "ok"
     assert verdicts["phi1"]["status"] == "rejected"
-    assert "phi1: unsupported: Liftoff(hind_right) is not supported" in verdicts["phi1"]["reason"]
+    assert verdicts["phi1"]["reason"].startswith("unsupported: Liftoff(hind_right) is not supported")
     other = tmp_path / "other.json"
     other.write_text(json.dumps({"manipulation_context": {}}))
     assert _run(capsys, "validate", "locomotion_qwen", "--trace", str(other))[0] == 2
@@ -118,4 +119,4 @@ def test_show_prints_the_table(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 0
     assert "ok (implementation)" in next(line for line in out.splitlines() if line.startswith("track_y"))
     code, out, _ = _run(capsys, "show", "locomotion_gpt")
-    assert out.splitlines()[-1].startswith("rejected phi11: ungrounded: Periodic_leg_motion")
+    assert out.splitlines()[-1].startswith("phi11: rejected: ungrounded: Periodic_leg_motion")

@@ -18,6 +18,7 @@ from typing import Any
 import av
 import numpy as np
 import pytest
+
 from video2stl.cli import main as cli_main
 from video2stl.spec.bank_models import ManipulationBank
 from video2stl.spec.cache import OfflineCacheMiss, ResponseCache
@@ -415,7 +416,7 @@ def test_cli_trace_and_bank(
     written = json.loads(bank_file.read_text())
     assert [c["candidate_id"] for c in written["candidate_specifications"]] == ["phi_1", "phi_2"]
     assert "origin" not in written["candidate_specifications"][0]
-    assert "phi_2: disjunction" in capsys.readouterr().err
+    assert "phi_2: rejected: disjunction" in capsys.readouterr().err
 
     assert cli_main(["bank", str(trace_file), *common, "--offline", "-o", str(bank_file)]) == 0
     assert (

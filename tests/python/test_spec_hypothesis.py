@@ -5,9 +5,10 @@ from __future__ import annotations
 import json
 from typing import Any
 
-import video2stl as v2s
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+import video2stl as v2s
 from video2stl.spec.bank_models import Candidate
 from video2stl.spec.formula_tree import Tree, atom_args, preorder, render
 from video2stl.spec.grammar import FORMS, Pattern
@@ -129,7 +130,7 @@ def test_random_valid_banks_round_trip_and_validate(case: tuple[Domain, list[Tre
     bank = bank_from_data(json.loads(json.dumps(document)), "generated bank")
     assert bank_from_data(bank.model_dump(mode="json"), "dumped bank", domain) == bank
     candidates: list[Candidate] = list(bank.candidate_specifications)
-    for tree, candidate in zip(trees, candidates):
+    for tree, candidate in zip(trees, candidates, strict=True):
         formula = v2s.parse(candidate.formula)
         assert formula.tree() == tree
         assert v2s.parse(str(formula)) == formula

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 from pydantic import BaseModel, ValidationError
+
 from video2stl.spec import schemas
 from video2stl.spec.bank_models import LocomotionBank, ManipulationBank
 from video2stl.spec.banks import embedded_path

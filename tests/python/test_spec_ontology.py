@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 import video2stl as v2s
 from video2stl.grounding.registry import groundable_predicates
 from video2stl.spec.grammar import FORMS, conjuncts, matches, matching_form

@@ -6,6 +6,7 @@ import hashlib
 import json
 
 import pytest
+
 from video2stl.spec import prompts
 from video2stl.spec.bank_models import LocomotionBank, ManipulationBank
 from video2stl.spec.grammar import FORMS

@@ -6,6 +6,7 @@ import copy
 from typing import Any
 
 import pytest
+
 from video2stl.spec.bank_models import LocomotionBank, ManipulationBank
 from video2stl.spec.loading import SpecFormatError, bank_from_data
 from video2stl.spec.ontology import LOCOMOTION, MANIPULATION, Ontology
@@ -188,7 +189,7 @@ def test_several_violations_are_all_reported() -> None:
     ]
 
 
-def test_rejection_message_names_candidate_rule_token_and_position() -> None:
+def test_rejection_message_names_rule_token_and_position_once() -> None:
     verdict = check_formula(
         "F_[0,H](Grasped(object) AND F_[0,5](Displaced(object)))",
         MANIPULATION,
@@ -196,12 +197,14 @@ def test_rejection_message_names_candidate_rule_token_and_position() -> None:
     )
     assert verdict.status == "rejected"
     assert verdict.reason == (
-        "phi3: numeric_bound: upper bound 5 of F_[0,5] at position 28 must be a symbolic "
+        "numeric_bound: upper bound 5 of F_[0,5] at position 28 must be a symbolic "
         "parameter, not a number (token '5')"
     )
     syntax = check_formula("F_[0,H](a AND ", MANIPULATION, candidate_id="phi9")
     assert syntax.formula is None
-    assert syntax.reason is not None and "phi9: syntax: parse error at position 14" in syntax.reason
+    assert syntax.reason is not None and syntax.reason.startswith("syntax: parse error at position 14 ")
+    assert syntax.reason.count("position 14") == 1 and "phi9" not in syntax.reason
+    assert syntax.candidate_id == "phi9"
 
 
 def test_good_candidates_pass() -> None:

@@ -9,6 +9,7 @@ import av
 import numpy as np
 import pytest
 from PIL import Image
+
 from video2stl.spec.video import (
     FrameSampling,
     file_sha256,

@@ -192,7 +192,7 @@ def _table(report: ValidationReport) -> str:
     lines = ["  ".join(row[i].ljust(widths[i]) for i in range(4)) + "  " + row[4] for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths) + "  " + "-" * len("formula"))
     for verdict in report.rejected:
-        lines.append(f"rejected {verdict.reason}")
+        lines.append(f"{verdict.candidate_id}: rejected: {verdict.reason}")
     return "\n".join(lines)
 
 

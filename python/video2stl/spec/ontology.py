@@ -180,10 +180,10 @@ class Ontology:
                 )
             ]
         problems: list[AtomProblem] = []
-        for argument, value in zip(spec.arguments, args):
+        for argument, value in zip(spec.arguments, args, strict=True):
             problems.extend(_check_argument(spec, argument, value))
         role_values = [
-            str(v) for a, v in zip(spec.arguments, args) if isinstance(a, RoleArgument)
+            str(v) for a, v in zip(spec.arguments, args, strict=True) if isinstance(a, RoleArgument)
         ]
         if spec.distinct and not problems and len(set(role_values)) != len(role_values):
             problems.append(

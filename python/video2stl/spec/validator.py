@@ -76,7 +76,8 @@ Status = Literal["ok", "rejected"]
 
 @dataclass(frozen=True)
 class Violation:
-    """One broken rule: which rule, the offending token, and a sentence naming the candidate."""
+    """One broken rule: which rule, the offending token, and a sentence saying what is wrong
+    (the verdict it belongs to names the candidate)."""
 
     rule: Rule
     token: str
@@ -174,7 +175,7 @@ class _Checker:
 
     def add(self, rule: Rule, token: str, detail: str) -> None:
         self.violations.append(
-            Violation(rule, token, f"{self.candidate_id}: {rule}: {detail} (token {token!r})")
+            Violation(rule, token, f"{rule}: {detail} (token {token!r})")
         )
 
     def check(self) -> v2s.Formula | None:
@@ -184,7 +185,7 @@ class _Checker:
         try:
             formula = v2s.parse(self.text)
         except v2s.ParseError as error:
-            self.add("syntax", str(error.token), f"parse error at position {error.position}: {error}")
+            self.add("syntax", str(error.token), str(error))
             return None
         except ValueError as error:
             self.add("syntax", self.text, f"the formula is not well formed: {error}")
