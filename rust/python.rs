@@ -111,26 +111,29 @@ fn params_map(params: Option<&Bound<'_, PyDict>>) -> PyResult<BTreeMap<String, u
             let name: String = k
                 .extract()
                 .map_err(|_| PyTypeError::new_err(format!("parameter names must be str, got {k}")))?;
-            if v.is_instance_of::<pyo3::types::PyBool>() {
+            if v.is_instance_of::<pyo3::types::PyBool>() || !v.is_instance_of::<pyo3::types::PyInt>() {
                 return Err(PyTypeError::new_err(format!("parameter {name:?} must be an integer, got {v}")));
             }
-            let value: i64 = v
-                .extract()
-                .map_err(|_| PyTypeError::new_err(format!("parameter {name:?} must be an integer, got {v}")))?;
-            let value = u64::try_from(value).map_err(|_| {
-                PyValueError::new_err(
+            // Bounds are the same non-negative 64-bit integers a formula's text may spell out.
+            let value: u64 = v.extract().map_err(|_| {
+                let message = if v.lt(0).unwrap_or(false) {
                     Error::InvalidParameter {
                         name: name.clone(),
-                        value: value.to_string(),
+                        value: v.to_string(),
                     }
-                    .to_string(),
-                )
+                    .to_string()
+                } else {
+                    format!("parameter {name:?} = {v} is out of range: bounds are at most {}", u64::MAX)
+                };
+                PyValueError::new_err(message)
             })?;
             out.insert(name, value);
         }
     }
     Ok(out)
 }
+
+const SEMANTICS_EXPECTED: &str = "'hard', Hard() or a Boltzmann(beta=...) object";
 
 fn semantics(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Semantics> {
     let Some(obj) = obj else { return Ok(Semantics::Hard) };
@@ -139,14 +142,18 @@ fn semantics(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Semantics> {
         if s == "hard" {
             return Ok(Semantics::Hard);
         }
-        return Err(PyValueError::new_err(format!(
-            "semantics must be 'hard' or a Boltzmann(beta=...) object, got {s:?}"
-        )));
+        return Err(PyValueError::new_err(format!("semantics must be {SEMANTICS_EXPECTED}, got {s:?}")));
+    }
+    let hard = obj.py().import("video2stl.semantics")?.getattr("Hard")?;
+    if obj.is(&hard) || obj.is_instance(&hard)? {
+        return Ok(Semantics::Hard);
     }
     let get = |name: &str| -> PyResult<f64> {
-        obj.getattr(name)
-            .and_then(|v| v.extract::<f64>())
-            .map_err(|_| PyTypeError::new_err(format!("semantics must be 'hard' or a Boltzmann(beta=...) object; {obj} has no float attribute {name:?}")))
+        obj.getattr(name).and_then(|v| v.extract::<f64>()).map_err(|_| {
+            PyTypeError::new_err(format!(
+                "semantics must be {SEMANTICS_EXPECTED}; {obj} has no float attribute {name:?}"
+            ))
+        })
     };
     Semantics::smooth(get("beta_bool")?, get("beta_temporal")?).map_err(|e| PyValueError::new_err(e.to_string()))
 }
@@ -604,7 +611,17 @@ fn reduce(
     if !(beta.is_finite() && beta > 0.0) {
         return Err(PyValueError::new_err(format!("beta must be a finite number > 0, got {beta}")));
     }
-    let zs = floats(z, "z")?;
+    let zs = match floats(z, "z") {
+        Ok(zs) => zs,
+        Err(_) => {
+            // Anything numpy reads as numbers (lists, integer or bool arrays, scalars) works.
+            let converted = py
+                .import("numpy")?
+                .call_method1("asarray", (z, "float64"))
+                .map_err(|e| PyTypeError::new_err(format!("z must be an array of numbers: {e}")))?;
+            floats(&converted, "z")?
+        }
+    };
     let nd = zs.shape.len() as i64;
     if nd == 0 {
         return Err(PyValueError::new_err("z must have at least one dimension"));

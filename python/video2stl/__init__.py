@@ -18,17 +18,19 @@ from video2stl._core import (
     smax_sp,
     smin_sp,
 )
-from video2stl.errors import ParseError
-from video2stl.semantics import Boltzmann, Semantics
+from video2stl.errors import ParseError, Video2STLError
+from video2stl.semantics import Boltzmann, Hard, Semantics
 
 __all__ = [
     "Bank",
     "Boltzmann",
     "Formula",
+    "Hard",
     "ParseError",
     "PrefixMonitor",
     "RollingMonitor",
     "Semantics",
+    "Video2STLError",
     "__version__",
     "get_num_threads",
     "parse",

@@ -6,7 +6,7 @@ from typing import Any, final
 import numpy as np
 import numpy.typing as npt
 
-from video2stl.semantics import Boltzmann
+from video2stl.semantics import Boltzmann, Hard
 
 __version__: str
 __all__ = [
@@ -24,7 +24,7 @@ __all__ = [
 
 _Tree = tuple[Any, ...]
 _FloatArray = npt.NDArray[np.float32] | npt.NDArray[np.float64]
-_Semantics = str | Boltzmann | None
+_Semantics = str | Hard | type[Hard] | Boltzmann | None
 
 @final
 class Formula:
@@ -130,11 +130,11 @@ class PrefixMonitor:
     @property
     def formula(self) -> Formula: ...
 
-def smin_sp(z: _FloatArray, beta: float, axis: int = -1) -> npt.NDArray[np.float64]:
-    """Sign-preserving soft minimum along ``axis`` (paper Sec. 4.5)."""
+def smin_sp(z: npt.ArrayLike, beta: float, axis: int = -1) -> npt.NDArray[np.float64]:
+    """Sign-preserving soft minimum along ``axis`` (paper Sec. 4.5); ``z`` is any array-like."""
 
-def smax_sp(z: _FloatArray, beta: float, axis: int = -1) -> npt.NDArray[np.float64]:
-    """Sign-preserving soft maximum along ``axis`` (paper Sec. 4.5)."""
+def smax_sp(z: npt.ArrayLike, beta: float, axis: int = -1) -> npt.NDArray[np.float64]:
+    """Sign-preserving soft maximum along ``axis`` (paper Sec. 4.5); ``z`` is any array-like."""
 
 def set_num_threads(n: int) -> None:
     """Sets the size of the kernel thread pool."""

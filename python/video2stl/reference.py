@@ -43,6 +43,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from video2stl.semantics import Hard
+
 __all__ = [
     "SmoothSemantics",
     "Tree",
@@ -81,7 +83,7 @@ class _HasTree(Protocol):
 
 
 FormulaLike = Tree | _HasTree
-SemanticsLike = str | SmoothSemantics
+SemanticsLike = str | Hard | SmoothSemantics
 
 
 def _check_beta(beta: float, name: str = "beta") -> float:
@@ -186,16 +188,18 @@ def _smooth(beta_bool: float, beta_temporal: float) -> _Reductions:
 
 
 def _reductions(semantics: SemanticsLike) -> _Reductions:
+    if isinstance(semantics, Hard):
+        return _HARD
     if isinstance(semantics, str):
         if semantics == "hard":
             return _HARD
         raise ValueError(
-            f"unknown semantics {semantics!r}: expected 'hard' or an object with "
+            f"unknown semantics {semantics!r}: expected 'hard', Hard() or an object with "
             "beta_bool and beta_temporal (e.g. video2stl.Boltzmann)"
         )
     if not isinstance(semantics, SmoothSemantics):
         raise TypeError(
-            f"semantics must be 'hard' or have beta_bool and beta_temporal attributes, "
+            f"semantics must be 'hard', Hard() or have beta_bool and beta_temporal attributes, "
             f"got {type(semantics).__name__}"
         )
     return _smooth(

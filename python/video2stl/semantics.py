@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, Union
+from typing import Literal, TypeAlias
 
 
 def _check_beta(name: str, value: float) -> float:
@@ -12,6 +12,14 @@ def _check_beta(name: str, value: float) -> float:
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"{name} must be a finite number > 0, got {value}")
     return value
+
+
+@dataclass(frozen=True)
+class Hard:
+    """Classical min/max robustness (paper Sec. 3.2), the kernel's default.
+
+    ``Hard()`` and the string ``"hard"`` select the same semantics.
+    """
 
 
 @dataclass(frozen=True, init=False)
@@ -36,4 +44,4 @@ class Boltzmann:
         )
 
 
-Semantics = Union[Literal["hard"], Boltzmann]
+Semantics: TypeAlias = Literal["hard"] | Hard | Boltzmann
