@@ -10,6 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from video2stl import __version__
 from video2stl.cli import pipeline_commands, spec_commands
 
 
@@ -18,6 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="video2stl",
         description="Video → grounded STL specifications → RL rewards.",
     )
+    parser.add_argument("--version", action="version", version=f"video2stl {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     spec_commands.register(subparsers)
     pipeline_commands.register(subparsers)

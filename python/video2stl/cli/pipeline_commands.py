@@ -11,6 +11,9 @@
   not yet filtered is filtered in memory first).
 * ``video2stl demo [--out DIR]`` — all of it on the embedded PushCube data and bank.
 
+``DATA.h5`` may also be ``embedded:NAME``, a trajectory file shipped with the package
+(``embedded:pushcube_v1``, the PushCube-v1 demonstrations).
+
 Exit codes: 0 done; 1 the data do not support the requested step (nothing could be grounded,
 no candidate passed the filter, ...); 2 bad input (a missing or malformed file or option).
 """
@@ -38,7 +41,10 @@ from video2stl.reward import build_reward
 from video2stl.spec.bank_models import bank_domain
 from video2stl.spec.banks import EMBEDDED_BANKS, embedded_path
 from video2stl.spec.loading import SpecFormatError, load_bank
+from video2stl.spec.package_data import EMBEDDED_PREFIX, trajectory_path
 from video2stl.spec.validator import validate_bank
+
+_EMBEDDED_DATA = f"or {EMBEDDED_PREFIX}NAME for a file shipped with the package ({EMBEDDED_PREFIX}pushcube_v1)"
 
 EXIT_OK = 0
 EXIT_UNSUPPORTED = 1
@@ -83,10 +89,11 @@ def _ground(args: argparse.Namespace) -> int:
     if args.preset is not None and domain != "locomotion":
         raise GroundingError(f"--preset applies to locomotion banks, this bank is {domain}")
     chosen = preset(args.preset, args.mode) if args.preset is not None else None
-    data = TrajectorySet.load(args.data)
+    data_path = trajectory_path(args.data)
+    data = TrajectorySet.load(data_path)
     grounded = ground_bank(
         {v.candidate_id: v.formula_text for v in report.accepted}, data,
-        bank_name=str(args.bank), dataset_path=str(args.data), domain=domain,
+        bank_name=str(args.bank), dataset_path=str(data_path), domain=domain,
         rejected={v.candidate_id: (v.formula_text, v.reason or "") for v in report.rejected},
         config=config, locomotion_preset=chosen,
     )
@@ -116,7 +123,7 @@ def _filter_and_reward(args: argparse.Namespace, grounded: GroundedBank,
 
 def _filter(args: argparse.Namespace) -> int:
     grounded = GroundedBank.load(args.grounded)
-    data = TrajectorySet.load(args.data)
+    data = TrajectorySet.load(trajectory_path(args.data))
     result, problem = _filter_and_reward(args, grounded, data)
     output = args.output or args.grounded
     result.save(output)
@@ -138,7 +145,7 @@ def _filter(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     grounded = GroundedBank.load(args.grounded)
-    data = TrajectorySet.load(args.data)
+    data = TrajectorySet.load(trajectory_path(args.data))
     if grounded.filter is None:
         print("the bank is not filtered yet: filtering with the default settings for the report",
               file=sys.stderr)
@@ -192,7 +199,7 @@ def register(subparsers: Any) -> None:
         "ground", help="ground a bank's thresholds and time bounds on trajectories",
         description="Fit every predicate threshold and symbolic time bound on D_ground.")
     ground.add_argument("bank", help="Stage-2 bank JSON, or an embedded bank name")
-    ground.add_argument("data", type=Path, help="trajectory file (HDF5, docs/DATASETS.md)")
+    ground.add_argument("data", help=f"trajectory file (HDF5, docs/DATASETS.md), {_EMBEDDED_DATA}")
     ground.add_argument("-o", "--output", type=Path, required=True, help="grounded bank JSON")
     ground.add_argument("--domain", choices=DOMAINS, help="bank domain (default: from the file)")
     ground.add_argument("--preset", choices=PRESET_NAMES,
@@ -215,7 +222,7 @@ def register(subparsers: Any) -> None:
         "filter", help="filter a grounded bank on held-out trajectories and build the reward",
         description="Expert-consistency filter on D_filter, then the two-timescale reward.")
     filter_parser.add_argument("grounded", type=Path, help="grounded bank JSON")
-    filter_parser.add_argument("data", type=Path, help="the trajectory file it was grounded on")
+    filter_parser.add_argument("data", help=f"the trajectory file it was grounded on, {_EMBEDDED_DATA}")
     filter_parser.add_argument("-o", "--output", type=Path,
                                help="write here instead of updating GROUNDED in place")
     _add_filter_options(filter_parser)
@@ -225,7 +232,7 @@ def register(subparsers: Any) -> None:
         "report", help="Markdown report with tables and plots of a grounded bank",
         description="Write DIR/report.md and its PNG plots.")
     report.add_argument("grounded", type=Path, help="grounded (or filtered) bank JSON")
-    report.add_argument("data", type=Path, help="the trajectory file it was grounded on")
+    report.add_argument("data", help=f"the trajectory file it was grounded on, {_EMBEDDED_DATA}")
     report.add_argument("-o", "--output", type=Path, required=True, help="report directory")
     report.set_defaults(func=lambda a: _run("report", a, _report))
 
