@@ -6,16 +6,21 @@ Tree layout (the kernel's contract): ``("pred", name, (arg, ...))``, ``("not", c
 symbolic bound. The rendered text uses the paper's textual grammar (Appendix Stage-2 prompts):
 ``F_[0,H](...)``, ``AND``, ``OR``, ``NOT``, ``->``, with the kernel's precedence
 (NOT/F/G > AND > OR > ->).
+
+Every walk here keeps its own stack instead of recursing, so a tree of any depth is safe; the
+kernel's trees nest at most 256 operators (``video2stl.parse`` refuses deeper text).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import TypeVar
 
 from video2stl.spec.ontology import atom_text
 
 Tree = tuple[object, ...]
+_Value = TypeVar("_Value")
 
 
 def child(node: Tree, index: int) -> Tree:
@@ -47,9 +52,30 @@ def children(node: Tree) -> tuple[Tree, ...]:
 
 def preorder(node: Tree) -> Iterator[Tree]:
     """Every node of the tree, parents first, children left to right (textual order)."""
-    yield node
-    for sub in children(node):
-        yield from preorder(sub)
+    todo = [node]
+    while todo:
+        current = todo.pop()
+        yield current
+        todo.extend(reversed(children(current)))
+
+
+def fold(node: Tree, combine: Callable[[Tree, list[_Value]], _Value]) -> _Value:
+    """``combine(n, [value of each child of n])`` computed bottom-up for every node ``n``; the
+    value of ``node`` itself."""
+    values: list[_Value] = []
+    todo: list[tuple[Tree, bool]] = [(node, False)]
+    while todo:
+        current, children_done = todo.pop()
+        subs = children(current)
+        if not children_done:
+            todo.append((current, True))
+            todo.extend((sub, False) for sub in reversed(subs))
+            continue
+        first = len(values) - len(subs)
+        operands = values[first:]
+        del values[first:]
+        values.append(combine(current, operands))
+    return values[0]
 
 
 def atom_args(node: Tree) -> tuple[object, ...]:
@@ -62,25 +88,26 @@ def atom_args(node: Tree) -> tuple[object, ...]:
 
 def render(node: Tree) -> str:
     """The formula text of a tree, parenthesised so that it parses back to the same tree."""
-    kind = node[0]
+    return fold(node, _render_node)
+
+
+def _render_node(node: Tree, texts: list[str]) -> str:
+    kind, subs = node[0], children(node)
+
+    def wrap(index: int, needs_parentheses: tuple[str, ...]) -> str:
+        return f"({texts[index]})" if subs[index][0] in needs_parentheses else texts[index]
+
     if kind == "pred":
         return atom_text(str(node[1]), atom_args(node))
     if kind == "not":
-        return f"NOT {_wrap(child(node, 1), ('and', 'or', 'implies'))}"
+        return f"NOT {wrap(0, ('and', 'or', 'implies'))}"
     if kind == "and":
-        return " AND ".join(_wrap(c, ("and", "or", "implies")) for c in children(node))
+        return " AND ".join(wrap(i, ("and", "or", "implies")) for i in range(len(subs)))
     if kind == "or":
-        return " OR ".join(_wrap(c, ("or", "implies")) for c in children(node))
+        return " OR ".join(wrap(i, ("or", "implies")) for i in range(len(subs)))
     if kind == "implies":
-        return f"{_wrap(child(node, 1), ('implies',))} -> {render(child(node, 2))}"
-    if kind in ("F", "G"):
-        return f"{kind}_[{node[1]},{node[2]}]({render(child(node, 3))})"
-    raise ValueError(f"unknown formula tree node {kind!r}")
-
-
-def _wrap(node: Tree, needs_parentheses: tuple[str, ...]) -> str:
-    text = render(node)
-    return f"({text})" if node[0] in needs_parentheses else text
+        return f"{wrap(0, ('implies',))} -> {texts[1]}"
+    return f"{kind}_[{node[1]},{node[2]}]({texts[0]})"
 
 
 @dataclass(frozen=True)
@@ -107,22 +134,20 @@ def _sum_text(constant: int, symbols: tuple[tuple[str, int], ...]) -> str:
 
 def symbolic_span(node: Tree) -> SymbolicSpan:
     """The number of future steps ``node`` needs, with symbolic bounds kept as names."""
-    return SymbolicSpan(tuple(sorted(_span(node))))
+    alternatives: set[_Alternative] = fold(node, _span_node)
+    return SymbolicSpan(tuple(sorted(alternatives)))
 
 
 _Alternative = tuple[int, tuple[tuple[str, int], ...]]
 
 
-def _span(node: Tree) -> set[_Alternative]:
+def _span_node(node: Tree, operands: list[set[_Alternative]]) -> set[_Alternative]:
     kind = node[0]
     if kind == "pred":
         return {(0, ())}
     if kind in ("F", "G"):
-        return {_add_bound(alt, node[2]) for alt in _span(child(node, 3))}
-    merged: set[_Alternative] = set()
-    for sub in children(node):
-        merged |= _span(sub)
-    return _undominated(merged)
+        return {_add_bound(alt, node[2]) for alt in operands[0]}
+    return _undominated(set().union(*operands))
 
 
 def _add_bound(alternative: _Alternative, bound: object) -> _Alternative:

@@ -107,14 +107,18 @@ def matches(pattern: Pattern, node: Tree) -> bool:
 
 
 def conjuncts(node: Tree) -> list[Tree]:
-    """The top-level conjuncts of a formula tree (nested top-level ANDs flattened)."""
-    if node[0] != "and":
-        return [node]
-    children = node[1]
-    assert isinstance(children, tuple)
+    """The top-level conjuncts of a formula tree (nested top-level ANDs flattened), left to
+    right."""
     out: list[Tree] = []
-    for child in children:
-        out.extend(conjuncts(_tree(child)))
+    todo = [node]
+    while todo:
+        current = todo.pop()
+        if current[0] != "and":
+            out.append(current)
+            continue
+        children = current[1]
+        assert isinstance(children, tuple)
+        todo.extend(_tree(child) for child in reversed(children))
     return out
 
 
