@@ -121,8 +121,6 @@ def test_non_float_input_is_a_type_error(bank: v2s.Bank) -> None:
         bank.robustness(np.zeros((3, 2), dtype=np.int64))  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="margins"):
         bank.robustness([[0.0, 0.0]])  # type: ignore[arg-type]
-    with pytest.raises(TypeError, match="z"):
-        v2s.smin_sp(np.ones(3, dtype=np.int32), 1.0)  # type: ignore[arg-type]
 
 
 def test_monitor_push_shape_is_named(bank: v2s.Bank) -> None:
@@ -248,6 +246,18 @@ def test_bank_formula_of_wrong_type_is_named() -> None:
 # --- sizes too large to allocate: refused, not a panic or an abort ----------------------------
 
 
+def run_in_child(body: str) -> str:
+    """Run ``body`` (with ``video2stl`` imported as ``v2s``) in a child interpreter and return
+    its output: a crash (stack overflow, abort) fails the calling test instead of the run."""
+    script = "import video2stl as v2s\n" + textwrap.dedent(body)
+    env = {**os.environ, "RUST_BACKTRACE": "0"}
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env, check=False
+    )
+    assert done.returncode == 0, f"exit status {done.returncode}: {done.stderr[-600:]}"
+    return done.stdout
+
+
 @pytest.mark.parametrize(
     "construct",
     [
@@ -259,20 +269,152 @@ def test_bank_formula_of_wrong_type_is_named() -> None:
 )
 def test_huge_monitor_sizes_are_refused_with_an_exception(construct: str) -> None:
     """Run in a child process: an allocation failure aborts the interpreter."""
-    script = textwrap.dedent(
+    out = run_in_child(
         f"""
-        import video2stl as v2s
         try:
             {construct}
-        except (ValueError, MemoryError) as e:
-            print("refused:", type(e).__name__, e)
+        except ValueError as e:
+            print("refused:", e)
         else:
             print("accepted")
         """
     )
-    env = {**os.environ, "RUST_BACKTRACE": "0"}
-    done = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env
+    assert out.startswith("refused:") and "allocate" in out, out
+
+
+# --- nesting: a clear error, never a stack overflow (issue 9) --------------------------------
+
+NESTING_LIMIT = 256
+"""The parser's documented limit on operator nesting (``MAX_DEPTH`` in rust/formula.rs)."""
+
+TOO_DEEP = [
+    '"NOT " * 20000 + "a"',
+    '"F_[0,1](" * 5000 + "a" + ")" * 5000',
+    '"G_[0,1] " * 5000 + "a"',
+    '"a -> " * 20000 + "b"',
+    '"a AND (" * 5000 + "b" + ")" * 5000',
+    '"(a OR NOT " * 3000 + "b" + ")" * 3000',
+    f'"NOT " * {NESTING_LIMIT + 1} + "a"',
+]
+
+
+@pytest.mark.parametrize("text", TOO_DEEP)
+def test_too_deep_formulas_are_a_parse_error_naming_the_limit(text: str) -> None:
+    out = run_in_child(
+        f"""
+        for make in (v2s.parse, lambda t: v2s.Bank([t]), lambda t: v2s.PrefixMonitor.from_formula(t, 1)):
+            try:
+                make({text})
+            except v2s.ParseError as e:
+                print("refused", isinstance(e, ValueError), e.position, e)
+            else:
+                print("accepted")
+        """
     )
-    assert done.returncode == 0, done.stderr[-600:]
-    assert done.stdout.startswith(("refused:", "accepted")), done.stdout
+    lines = out.splitlines()
+    assert len(lines) == 3, out
+    for line in lines:
+        assert line.startswith("refused True "), line
+        assert f"deeper than {NESTING_LIMIT} operators" in line, line
+
+
+def test_deep_parentheses_alone_are_no_nesting() -> None:
+    out = run_in_child(
+        """
+        f = v2s.parse("(" * 10000 + "a" + ")" * 10000)
+        print(str(f), f.tree())
+        try:
+            v2s.parse("(" * 10000 + "a" + ")" * 9999)
+        except v2s.ParseError as e:
+            print(e.position, e.token == "", "expected ')'" in str(e))
+        """
+    )
+    assert out.splitlines() == ["a ('pred', 'a', ())", "20000 True True"]
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "NOT " * NESTING_LIMIT + "a",
+        "F_[0,1](" * NESTING_LIMIT + "a" + ")" * NESTING_LIMIT,
+        "a AND (" * NESTING_LIMIT + "b" + ")" * NESTING_LIMIT,
+        "a -> " * NESTING_LIMIT + "b",
+        "(a OR NOT " * (NESTING_LIMIT // 2) + "b" + ")" * (NESTING_LIMIT // 2),
+    ],
+)
+def test_formulas_at_the_limit_go_through_every_walk(text: str) -> None:
+    """At the limit, the kernel and the Python walks over its trees all work."""
+    out = run_in_child(
+        f"""
+        import pickle
+        import numpy as np
+        from video2stl import reference as ref
+        from video2stl.grounding.temporal import is_temporal_free, symbols_of
+        from video2stl.spec.formula_tree import preorder, render, symbolic_span
+        from video2stl.spec.grammar import conjuncts
+        f = v2s.parse({text!r})
+        tree = f.tree()
+        assert v2s.parse(str(f)) == f and v2s.parse(render(tree)) == f
+        assert pickle.loads(pickle.dumps(f)) == f and repr(f).startswith("Formula(")
+        x = np.linspace(-1.0, 1.0, 4 * len(f.predicates)).reshape(4, len(f.predicates))
+        bank = v2s.Bank([f])
+        np.testing.assert_allclose(bank.robustness(x)[:, 0], ref.robustness(f, x, bank.predicates))
+        assert bank.spans == [ref.span(f)] and str(symbolic_span(tree)) == str(f.span)
+        print(len(list(preorder(tree))), len(conjuncts(tree)), is_temporal_free(tree), symbols_of(tree))
+        """
+    )
+    assert out.strip(), out
+
+
+# --- small things a user hit (issue 9, section 4) ---------------------------------------------
+
+
+def test_hard_is_the_default_semantics_spelled_three_ways(bank: v2s.Bank) -> None:
+    x = np.random.default_rng(3).normal(size=(2, 6, 2))
+    plain = bank.robustness(x)
+    for semantics in ("hard", v2s.Hard(), v2s.Hard):
+        np.testing.assert_array_equal(bank.robustness(x, semantics=semantics), plain)
+        np.testing.assert_array_equal(bank.rolling(x, window=2, semantics=semantics), bank.rolling(x, window=2))
+    monitor = v2s.RollingMonitor(bank, num_envs=2, window=2, semantics=v2s.Hard())
+    np.testing.assert_array_equal(monitor.push(x[:, 0]), bank.rolling(x[:, :1], window=2)[:, 0])
+
+
+def test_soft_reductions_take_any_array_like() -> None:
+    expected = v2s.smin_sp(np.array([[1.0, -2.0, 3.0]]), 2.0)
+    for z in ([[1, -2, 3]], ((1.0, -2.0, 3.0),), np.array([[1, -2, 3]], dtype=np.int32)):
+        np.testing.assert_array_equal(v2s.smin_sp(z, 2.0), expected)
+    np.testing.assert_array_equal(v2s.smax_sp([True, False], 1.0), v2s.smax_sp(np.array([1.0, 0.0]), 1.0))
+    with pytest.raises(TypeError, match="z must be an array of numbers"):
+        v2s.smin_sp(["a", "b"], 1.0)
+    with pytest.raises(ValueError, match="at least one dimension"):
+        v2s.smax_sp(3.0, 1.0)
+
+
+def test_parameter_range_is_the_bound_range() -> None:
+    assert v2s.parse("F_[0,H](a)", params={"H": 2**63}).span == 2**63
+    assert v2s.parse("F_[0,H](a)", params={"H": 2**64 - 1}).span == v2s.parse(f"F_[0,{2**64 - 1}](a)").span
+    for huge in (2**64, 10**30):
+        with pytest.raises(ValueError, match=r"'H'|\"H\"") as info:
+            v2s.parse("F_[0,H](a)", params={"H": huge})
+        assert "out of range" in str(info.value) and "integer" not in str(info.value)
+    with pytest.raises(ValueError, match="non-negative"):
+        v2s.parse("F_[0,H](a)", params={"H": -(2**70)})
+
+
+def test_the_package_exceptions_share_one_base() -> None:
+    from video2stl.datasets import DatasetError
+    from video2stl.grounding.quantiles import GroundingError
+    from video2stl.spec.cache import OfflineCacheMiss
+    from video2stl.spec.client import ClientError
+    from video2stl.spec.loading import SpecFormatError
+    from video2stl.spec.stages import ReplyRejected, StageError
+    from video2stl.spec.trace_checks import AtomSyntaxError
+
+    for cls in (
+        v2s.ParseError, DatasetError, GroundingError, OfflineCacheMiss, ClientError, SpecFormatError,
+        ReplyRejected, StageError, AtomSyntaxError,
+    ):
+        assert issubclass(cls, v2s.Video2STLError), cls
+    with pytest.raises(v2s.Video2STLError):
+        v2s.parse("a AND")
+    assert issubclass(v2s.ParseError, ValueError)
