@@ -94,7 +94,7 @@ def test_rolling_monitor_matches_reference_across_resets(
     semantics=SEMANTICS,
     data=st.data(),
 )
-def test_rolling_monitor_equals_bank_rolling_on_the_same_stream(
+def test_rolling_monitor_and_bank_rolling_match_the_reference_on_the_same_stream(
     trees: list[Tree], window: int, semantics: str | v2s.Boltzmann, data: st.DataObject
 ) -> None:
     bank = v2s.Bank([v2st.render(t) for t in trees])
@@ -103,7 +103,15 @@ def test_rolling_monitor_equals_bank_rolling_on_the_same_stream(
     x = data.draw(v2st.margin_arrays((envs, steps, len(bank.predicates)), allow_infinity=True))
     monitor = v2s.RollingMonitor(bank, num_envs=envs, window=window, semantics=semantics)
     pushed = np.stack([monitor.push(x[:, t]) for t in range(steps)], axis=1)
-    np.testing.assert_array_equal(pushed, bank.rolling(x, window=window, semantics=semantics))
+    expected = np.stack(
+        [
+            np.stack([ref.rolling(t, x[env], bank.predicates, window, semantics) for t in trees], axis=-1)
+            for env in range(envs)
+        ]
+    )
+    for kernel in (pushed, bank.rolling(x, window=window, semantics=semantics)):
+        np.testing.assert_allclose(kernel, expected, rtol=1e-9, atol=1e-300)
+        np.testing.assert_array_equal(kernel >= 0, expected >= 0)
 
 
 def test_rolling_monitor_ring_buffer_wraps_many_times() -> None:
@@ -113,11 +121,11 @@ def test_rolling_monitor_ring_buffer_wraps_many_times() -> None:
     for window in (0, 1, 4, 9):
         monitor = v2s.RollingMonitor(bank, num_envs=3, window=window)
         pushed = np.stack([monitor.push(x[:, t]) for t in range(200)], axis=1)
-        np.testing.assert_array_equal(pushed, bank.rolling(x, window=window))
-        tree = bank.formulas[1].tree()
-        np.testing.assert_array_equal(
-            pushed[2, :, 1], ref.rolling(tree, x[2], bank.predicates, window)
-        )
+        for env in range(3):
+            for f, formula in enumerate(bank.formulas):
+                np.testing.assert_array_equal(
+                    pushed[env, :, f], ref.rolling(formula.tree(), x[env], bank.predicates, window)
+                )
 
 
 def test_rolling_monitor_reset_all_and_masked() -> None:
