@@ -20,6 +20,7 @@ import video2stl as v2s
 from video2stl import reference as ref
 from video2stl.reference import Tree
 from video2stl.testing import strategies as v2st
+from video2stl.testing.rtamt_oracle import rtamt_robustness
 
 RTOL = 1e-9
 ATOL = 1e-300  # only subnormal results may differ in the last place; signs are checked exactly
@@ -417,3 +418,15 @@ def test_long_trace_matches_reference() -> None:
         assert_matches(
             bank.robustness(x, semantics=semantics), reference_bank(trees, x, PREDS, semantics)
         )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    tree=v2st.formula_trees(v2st.DEFAULT_ATOMS[:3], max_leaves=5, max_bound=5),
+    x=v2st.margin_arrays(st.tuples(st.integers(2, 10), st.just(3)), large=False),
+)
+def test_hard_semantics_agree_with_rtamt_offline(tree: Tree, x: np.ndarray) -> None:
+    """The kernel against an outside oracle: RTAMT's offline discrete-time monitor (T >= 2)."""
+    predicates = ["a", "b", "c"]
+    bank = v2s.Bank([v2st.render(tree)], predicates=predicates)
+    np.testing.assert_array_equal(bank.robustness(x)[:, 0], rtamt_robustness(tree, x, predicates))

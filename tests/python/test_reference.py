@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from video2stl import reference as ref
 from video2stl.reference import Tree
 from video2stl.testing import strategies as v2st
+from video2stl.testing.rtamt_oracle import rtamt_robustness
 
 INF = math.inf
 LN2 = math.log(2.0)  # with beta = ln 2 the Boltzmann weights exp(+-beta z) are powers of two
@@ -477,28 +478,7 @@ def test_smooth_reductions_lie_between_min_and_max(z: np.ndarray, beta: float) -
     assert (float(ref.smax_sp(z, beta)) >= 0) == (hi >= 0)
 
 
-# --- an independent check: RTAMT's discrete-time offline monitor (when installed) ---
-
-
-def _rtamt_text(node: Tree) -> str:
-    kind = node[0]
-    if kind == "pred":
-        return f"({node[1]}>=0)"
-    if kind == "not":
-        return f"(not {_rtamt_text(_node(node[1]))})"
-    if kind in ("and", "or"):
-        operands = node[1]
-        assert isinstance(operands, tuple)
-        return "(" + f" {kind} ".join(_rtamt_text(_node(op)) for op in operands) + ")"
-    if kind == "implies":
-        return f"({_rtamt_text(_node(node[1]))} implies {_rtamt_text(_node(node[2]))})"
-    operator = "eventually" if kind == "F" else "always"
-    return f"({operator}[{node[1]},{node[2]}]{_rtamt_text(_node(node[3]))})"
-
-
-def _node(value: object) -> Tree:
-    assert isinstance(value, tuple)
-    return value
+# --- an independent check: RTAMT's discrete-time offline monitor (in the test extra) ---
 
 
 @settings(max_examples=60, deadline=None)
@@ -508,14 +488,6 @@ def _node(value: object) -> Tree:
 )
 def test_hard_semantics_agree_with_rtamt_offline(tree: Tree, x: np.ndarray) -> None:
     """RTAMT's offline discrete-time monitor implements the same clipped bounded semantics
-    (anchor-libraries notes: its offline path is correct); it needs T >= 2."""
-    rtamt = pytest.importorskip("rtamt")
-    spec = rtamt.StlDiscreteTimeSpecification()
-    for name in PREDS:
-        spec.declare_var(name, "float")
-    spec.declare_var("out", "float")
-    spec.spec = "out = " + _rtamt_text(tree)
-    spec.parse()
-    data = {"time": list(range(x.shape[0])), **{n: x[:, i].tolist() for i, n in enumerate(PREDS)}}
-    theirs = np.array([value for _, value in spec.evaluate(data)])
-    np.testing.assert_array_equal(ref.robustness(tree, x, PREDS), theirs)
+    (anchor-libraries notes: its offline path is correct); it needs T >= 2. The
+    reference must give RTAMT's values."""
+    np.testing.assert_array_equal(ref.robustness(tree, x, PREDS), rtamt_robustness(tree, x, PREDS))
