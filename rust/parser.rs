@@ -251,7 +251,11 @@ impl Parser {
         let mut acc = self.end_disjunction(&mut level)?;
         while let Some((premise, arrow)) = level.premises.pop() {
             let depths = [premise.depth, acc.depth];
-            acc = self.node(&arrow, Node::Implies(Box::new(premise.node), Box::new(acc.node)), depths)?;
+            acc = self.node(
+                &arrow,
+                Node::Implies(Box::new(premise.node), Box::new(acc.node)),
+                depths,
+            )?;
         }
         Ok(acc)
     }
@@ -439,7 +443,10 @@ mod tests {
         assert_eq!(roundtrip("(a -> b) -> c"), "(a -> b) -> c");
         assert_eq!(roundtrip("a AND (b AND c)"), "a AND (b AND c)");
         assert_eq!(roundtrip("NOT F[1,2] a ∧ ¬(b ∨ c)"), "NOT F_[1,2](a) AND NOT (b OR c)");
-        assert_eq!(roundtrip("G_[0,H](Support_count_at_least(2))"), "G_[0,H](Support_count_at_least(2))");
+        assert_eq!(
+            roundtrip("G_[0,H](Support_count_at_least(2))"),
+            "G_[0,H](Support_count_at_least(2))"
+        );
     }
 
     #[test]
@@ -447,9 +454,15 @@ mod tests {
         let e = parse("F_[0,H](a AND ").unwrap_err();
         assert!(matches!(e, Error::Parse { position: 14, .. }), "{e:?}");
         let e = parse("F_[0,H)(a)").unwrap_err();
-        assert!(matches!(&e, Error::Parse { position: 6, token, .. } if token == ")"), "{e:?}");
+        assert!(
+            matches!(&e, Error::Parse { position: 6, token, .. } if token == ")"),
+            "{e:?}"
+        );
         let e = parse("a b").unwrap_err();
-        assert!(matches!(&e, Error::Parse { position: 2, token, .. } if token == "b"), "{e:?}");
+        assert!(
+            matches!(&e, Error::Parse { position: 2, token, .. } if token == "b"),
+            "{e:?}"
+        );
         let e = parse("F_[-1,2](a)").unwrap_err();
         assert!(matches!(&e, Error::Parse { position: 3, .. }), "{e:?}");
         assert!(parse("").is_err());
@@ -476,11 +489,19 @@ mod tests {
 
     fn limit_error(text: &str) -> (usize, String) {
         match parse(text) {
-            Err(Error::Parse { position, token, message }) => {
+            Err(Error::Parse {
+                position,
+                token,
+                message,
+            }) => {
                 assert!(message.contains(&format!("{MAX_DEPTH} operators")), "{message}");
                 (position, token)
             }
-            other => panic!("{} chars: expected the nesting-limit error, got {:?}", text.len(), other.map(|n| n.to_string())),
+            other => panic!(
+                "{} chars: expected the nesting-limit error, got {:?}",
+                text.len(),
+                other.map(|n| n.to_string())
+            ),
         }
     }
 
@@ -503,7 +524,10 @@ mod tests {
             limit_error(&text);
         }
         // The outermost of MAX_DEPTH + 1 `NOT`s is the one past the limit.
-        assert_eq!(limit_error(&format!("{}a", "NOT ".repeat(MAX_DEPTH + 1))), (0, "NOT".into()));
+        assert_eq!(
+            limit_error(&format!("{}a", "NOT ".repeat(MAX_DEPTH + 1))),
+            (0, "NOT".into())
+        );
         let text = format!("b AND {}a", "NOT ".repeat(MAX_DEPTH));
         assert_eq!(limit_error(&text), (2, "AND".into()));
         // Three operators per repetition: the outermost OR is the 257th level.
@@ -529,19 +553,34 @@ mod tests {
     #[test]
     fn parentheses_nest_without_limit() {
         let text = format!("{}a{}", "(".repeat(100_000), ")".repeat(100_000));
-        assert_eq!(parse(&text), Ok(Node::Pred { name: "a".into(), args: vec![] }));
+        assert_eq!(
+            parse(&text),
+            Ok(Node::Pred {
+                name: "a".into(),
+                args: vec![]
+            })
+        );
         let e = parse(&format!("{}a{}", "(".repeat(100_000), ")".repeat(99_999))).unwrap_err();
         assert!(matches!(&e, Error::Parse { position: 200_000, .. }), "{e:?}");
     }
 
     #[test]
     fn trees_built_in_code_are_held_to_the_same_limit() {
-        let mut node = Node::Pred { name: "a".into(), args: vec![] };
+        let mut node = Node::Pred {
+            name: "a".into(),
+            args: vec![],
+        };
         for _ in 0..MAX_DEPTH {
             node = Node::Not(Box::new(node));
         }
         assert!(Formula::new(node.clone()).is_ok());
-        let deeper = Node::And(vec![Node::Pred { name: "b".into(), args: vec![] }, node]);
+        let deeper = Node::And(vec![
+            Node::Pred {
+                name: "b".into(),
+                args: vec![],
+            },
+            node,
+        ]);
         assert_eq!(Formula::new(deeper), Err(Error::TooDeep { limit: MAX_DEPTH }));
     }
 }

@@ -13,15 +13,23 @@ use video2stl::{Backbone, Error, Formula, Program, Semantics, MAX_DEPTH};
 
 /// Everything a bank does with `text`, each step allowed to fail with an [`Error`] only.
 fn exercise(text: &str) {
-    let Ok(f) = Formula::parse(text, &BTreeMap::new()) else { return };
+    let Ok(f) = Formula::parse(text, &BTreeMap::new()) else {
+        return;
+    };
     let printed = f.to_string();
     assert_eq!(Formula::parse(&printed, &BTreeMap::new()).as_ref(), Ok(&f), "{printed}");
     let params: BTreeMap<String, u64> = f.symbols().into_iter().map(|s| (s, 3)).collect();
     let Ok(f) = f.bind(&params) else { return };
     let cols = f.predicates();
     let _ = Backbone::from_formula(&f, &cols);
-    let Ok(prog) = Program::compile(std::slice::from_ref(&f), &cols) else { return };
-    let d = Dims { envs: 2, time: 5, preds: cols.len() };
+    let Ok(prog) = Program::compile(std::slice::from_ref(&f), &cols) else {
+        return;
+    };
+    let d = Dims {
+        envs: 2,
+        time: 5,
+        preds: cols.len(),
+    };
     let x: Vec<f64> = (0..d.envs * d.time * d.preds).map(|i| (i % 7) as f64 - 3.0).collect();
     let smooth = Semantics::smooth(2.0, 0.5).expect("valid sharpness");
     for sem in [Semantics::Hard, smooth] {
@@ -35,8 +43,32 @@ fn exercise(text: &str) {
 /// Grammar tokens, so that random sequences reach deep and odd-but-valid structures.
 fn token() -> impl Strategy<Value = &'static str> {
     prop::sample::select(vec![
-        "(", ")", "(", ")", "NOT ", "¬", " AND ", " OR ", "∧", "∨", " -> ", "→", "F_[0,2]", "G_[1,3]", "F[0,H]",
-        "G_[h,h]", "F_[0,18446744073709551615]", "F_[", "]", "[", ",", "a", "b", "Near(e,o)", "c(1)", " ",
+        "(",
+        ")",
+        "(",
+        ")",
+        "NOT ",
+        "¬",
+        " AND ",
+        " OR ",
+        "∧",
+        "∨",
+        " -> ",
+        "→",
+        "F_[0,2]",
+        "G_[1,3]",
+        "F[0,H]",
+        "G_[h,h]",
+        "F_[0,18446744073709551615]",
+        "F_[",
+        "]",
+        "[",
+        ",",
+        "a",
+        "b",
+        "Near(e,o)",
+        "c(1)",
+        " ",
     ])
 }
 
