@@ -352,7 +352,11 @@ def test_formulas_at_the_limit_go_through_every_walk(text: str) -> None:
         from video2stl.grounding.temporal import is_temporal_free, symbols_of
         from video2stl.spec.formula_tree import preorder, render, symbolic_span
         from video2stl.spec.grammar import conjuncts
+        from video2stl.spec.ontology import ontology_for
+        from video2stl.spec.validator import check_formula
         f = v2s.parse({text!r})
+        verdict = check_formula({text!r}, ontology_for("manipulation"), candidate_id="deep")
+        assert verdict.formula == f and verdict.status == "rejected", verdict
         tree = f.tree()
         assert v2s.parse(str(f)) == f and v2s.parse(render(tree)) == f
         assert pickle.loads(pickle.dumps(f)) == f and repr(f).startswith("Formula(")
