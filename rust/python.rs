@@ -319,7 +319,7 @@ impl PyFormula {
     }
 }
 
-/// Parses formula text, binding symbolic bounds from `params`.
+/// Parses formula text, binding symbolic bounds from `params`; at most 256 operators deep.
 #[pyfunction]
 #[pyo3(signature = (text, params=None))]
 fn parse(py: Python<'_>, text: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<PyFormula> {

@@ -51,7 +51,7 @@ class Formula:
         """The tree as nested tuples (see the README)."""
 
 def parse(text: str, params: Mapping[str, int] | None = None) -> Formula:
-    """Parses formula text, binding symbolic bounds from ``params``."""
+    """Parses formula text, binding symbolic bounds from ``params``; at most 256 operators deep."""
 
 @final
 class Bank:
