@@ -111,12 +111,15 @@ fn params_map(params: Option<&Bound<'_, PyDict>>) -> PyResult<BTreeMap<String, u
             let name: String = k
                 .extract()
                 .map_err(|_| PyTypeError::new_err(format!("parameter names must be str, got {k}")))?;
-            if v.is_instance_of::<pyo3::types::PyBool>() || !v.is_instance_of::<pyo3::types::PyInt>() {
-                return Err(PyTypeError::new_err(format!("parameter {name:?} must be an integer, got {v}")));
+            let not_an_integer = || PyTypeError::new_err(format!("parameter {name:?} must be an integer, got {v}"));
+            if v.is_instance_of::<pyo3::types::PyBool>() {
+                return Err(not_an_integer());
             }
+            // Python and numpy integers alike, through `__index__`.
+            let int = d.py().import("operator")?.call_method1("index", (&v,)).map_err(|_| not_an_integer())?;
             // Bounds are the same non-negative 64-bit integers a formula's text may spell out.
-            let value: u64 = v.extract().map_err(|_| {
-                let message = if v.lt(0).unwrap_or(false) {
+            let value: u64 = int.extract().map_err(|_| {
+                let message = if int.lt(0).unwrap_or(false) {
                     Error::InvalidParameter {
                         name: name.clone(),
                         value: v.to_string(),

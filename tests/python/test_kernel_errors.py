@@ -403,6 +403,10 @@ def test_parameter_range_is_the_bound_range() -> None:
         assert "out of range" in str(info.value) and "integer" not in str(info.value)
     with pytest.raises(ValueError, match="non-negative"):
         v2s.parse("F_[0,H](a)", params={"H": -(2**70)})
+    assert v2s.parse("F_[0,H](a)", params={"H": np.int64(7)}).span == 7
+    assert v2s.parse("F_[0,H](a)", params={"H": np.uint64(2**64 - 1)}).span == 2**64 - 1
+    with pytest.raises(TypeError, match="must be an integer"):
+        v2s.parse("F_[0,H](a)", params={"H": np.float64(3.0)})  # type: ignore[dict-item]
 
 
 def test_the_package_exceptions_share_one_base() -> None:
