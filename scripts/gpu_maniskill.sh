@@ -8,7 +8,7 @@
 # PATH, two-timescale STL reward). Runs live in $RUNS (runs/maniskill); every call packs the
 # runs and results into $OUT/maniskill_gpu.tar.gz (unpack in the repository root; carry
 # runs/maniskill to a fresh machine to resume). Wheels: `bash ../shared/tools/gpu-wheels.sh sim
-# py v2s` here; carry .gpu/sim .gpu/py .gpu/v2s .gl.
+# py v2s` (or carry python/video2stl/_core.abi3.so built here) here; carry .gpu/sim .gpu/py .gpu/v2s .gl.
 #
 # Environment: CALL_SECONDS (stop starting work after this many seconds, default 540),
 # TRAIN_SECONDS (budget of one training run per call, default 230), WORKERS (env processes,
@@ -33,7 +33,7 @@ trap pack EXIT
 
 if [ -d .gpu/sim ] && [ ! -d /tmp/site/mani_skill ]; then
   python3 -m pip install -q --no-deps --no-index --target /tmp/site .gpu/sim/*.whl .gpu/py/*.whl \
-    .gpu/v2s/*.whl 2>&1 | tail -2
+    $(ls .gpu/v2s/*.whl 2>/dev/null) 2>&1 | tail -2
 fi
 if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
 [ -f python/video2stl/_core.abi3.so ] || cp /tmp/site/video2stl/_core.abi3.so python/video2stl/
