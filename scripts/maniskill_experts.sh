@@ -3,6 +3,8 @@
 # Sec. 4.3-4.6, 5.2). One command: `bash scripts/maniskill_experts.sh [collect|ground|all]`.
 # Collection of StackCube/PlaceSphere/LiftPegUpright needs mplib 0.1.1 with numpy<2:
 # MP_PYTHON names that interpreter (docs/MANISKILL_EXPERTS.md). Writes results/maniskill/<task>/.
+# Attempts longer than the task's training episode (TaskSpec.train_episode_steps: 50, and 70 for
+# LiftPegUpright) are discarded. TASKS="StackCube-v1 ..." restricts collection to those tasks.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 step="${1:-all}"
@@ -17,6 +19,7 @@ tasks=("PushCube-v1 pushcube" "StackCube-v1 stackcube" "PlaceSphere-v1 placesphe
 if [[ "$step" == collect || "$step" == all ]]; then
   for entry in "${tasks[@]}"; do
     read -r env bank <<<"$entry"
+    [[ -n "${TASKS:-}" && " $TASKS " != *" $env "* ]] && continue
     python=python3
     [[ "$env" != PushCube-v1 ]] && python="$MP_PYTHON"
     PYTHONPATH="$PWD/python${PYTHONPATH:+:$PYTHONPATH}" "$python" -m video2stl.maniskill.experts \

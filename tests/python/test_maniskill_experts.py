@@ -19,6 +19,8 @@ from video2stl.grounding import GroundingConfig, GroundingError, ground_bank
 from video2stl.grounding.manipulation import RestingMaximum, SettledSamples
 from video2stl.grounding.predicates import Atom
 from video2stl.maniskill.peg import tipping_angle
+from video2stl.maniskill.planned_experts import PANDA_JOINT_VEL_LIMITS
+from video2stl.maniskill.tasks import TASKS, task_spec
 from video2stl.ranking import padded, ranking_check, roc_auc
 from video2stl.reward import build_reward
 
@@ -103,6 +105,14 @@ def test_static_threshold_comes_from_the_settled_steps() -> None:
     flat = SettledSamples().select(trajectory, Atom("Static", ("object",)), np.zeros(14),
                                    GroundingConfig())
     assert flat.size == 13
+    # Carried fast (30 mm/step), lowered slowly while still grasped (8 mm/step, below the
+    # split), released at step 10: only the motion after the release is settling.
+    carried = np.array([0.03] * 5 + [0.008] * 4 + [0.002] + [0.0001] * 3)
+    grasped = np.array([0.0] + [1.0] * 10 + [0.0] * 3)
+    held = _trajectory(carried, grasped, np.zeros(14))
+    chosen = SettledSamples().select(held, Atom("Static", ("object",)),
+                                     np.concatenate([[0.0], carried]), GroundingConfig())
+    np.testing.assert_array_equal(chosen, carried[10:])
 
 
 def test_on_support_tolerance_is_taken_while_the_object_rests() -> None:
@@ -201,11 +211,54 @@ def test_planned_stack_cube_expert_succeeds_and_fails_on_request(tmp_path: Path)
     assert [t.success for t in data.trajectories] == [True, False]
     success = data.trajectories[0]
     assert success.meta["final_phase"] == "retreat"
+    # It succeeds, released and settled, within ManiSkill's 50-step episode and stays so.
+    assert success.meta["steps"] <= task_spec("StackCube-v1").train_episode_steps == 50
+    assert np.all(success.signals["task_success"][-SUCCESS_HELD:] == 1.0)
+    assert data.meta["step_limit"] == 50
+    limits = data.meta["planner_limits"]
+    assert limits["joint_vel_limits_rad_s"] == list(PANDA_JOINT_VEL_LIMITS)
     # Cube A ends on cube B (the goal signal is its stacked centre), released.
     final = success.signals["object_pos"][-1] - success.signals["goal_pos"][-1]
     assert np.linalg.norm(final) < 0.01 and success.signals["grasped"][-1] == 0.0
 
 
+SUCCESS_HELD = 3
+"""Final states over which a kept expert success must hold ManiSkill's success."""
+
+
+@pytest.mark.parametrize("bank", ["pushcube", "stackcube", "placesphere", "liftpegupright"])
+def test_committed_expert_successes_fit_the_training_episode(bank: str) -> None:
+    path = Path(__file__).parents[2] / f"results/maniskill/{bank}/experts.h5"
+    if not path.exists():
+        pytest.skip(f"{path} is not committed")
+    data = TrajectorySet.load(path)
+    spec = task_spec(bank)
+    assert data.meta["task"] == spec.env_id
+    successes = [t for t in data.trajectories if t.success]
+    assert len(successes) >= 50
+    for trajectory in data.trajectories:
+        # Every episode, success or failure, is one a policy could live through in training.
+        assert trajectory.meta["steps"] <= spec.train_episode_steps, trajectory.meta
+    for trajectory in successes:
+        # Success (released, static) is reached and held for the last steps, not only touched.
+        held = trajectory.signals["task_success"][-SUCCESS_HELD:]
+        assert np.all(held == 1.0), (trajectory.meta["episode"], held)
+    if spec.env_id != "PushCube-v1":
+        assert data.meta["step_limit"] == spec.train_episode_steps
+        assert data.meta["planner_limits"]["joint_vel_limits_rad_s"] == list(
+            PANDA_JOINT_VEL_LIMITS)
+
+
+def test_only_tasks_whose_expert_needs_longer_train_past_maniskills_episode() -> None:
+    for spec in TASKS.values():
+        if spec.expert_episode_steps is None:
+            assert spec.train_episode_steps == spec.max_episode_steps == 50
+        else:
+            assert spec.train_episode_steps == spec.expert_episode_steps > spec.max_episode_steps
+    assert TASKS["LiftPegUpright-v1"].train_episode_steps == 70
+
+
+@pytest.mark.maniskill
 def test_collect_refuses_the_planner_under_numpy_2(tmp_path: Path) -> None:
     pytest.importorskip("mani_skill", reason="mani_skill is not installed")
     if int(np.__version__.split(".")[0]) < 2:

@@ -223,21 +223,26 @@ class TrajectoryMaximum(SampleRule):
 class SettledSamples(SampleRule):
     """The samples after the last step of the faster of the two classes of the trajectory's
     values (Otsu's split, as the locomotion stance/swing rule): for the object's per-step motion,
-    the steps after it was last moved at handling speed — settling and at rest. ``m(0) = 0`` (no
-    previous sample) is left out; a constant signal contributes all its samples."""
+    the steps after it was last moved at handling speed — settling and at rest. For an object
+    that was carried, also only after the last grasped step: the slow final approach of a fast
+    carry falls below the split but is handling, not settling. ``m(0) = 0`` (no previous sample)
+    is left out; a constant signal contributes all its samples."""
 
     def describe(self) -> str:
         return ("samples after the last one above the per-trajectory Otsu split of the signal "
-                "(settled)")
+                "and after the last grasped step (settled)")
 
     def select(
         self, trajectory: Trajectory, atom: Atom, values: FloatArray, config: GroundingConfig
     ) -> FloatArray:
         moving = values[1:]
         split = otsu_split(moving)
-        if split is None:
-            return moving
-        return moving[int(np.flatnonzero(moving >= split)[-1]) + 1 :]
+        start = 0 if split is None else int(np.flatnonzero(moving >= split)[-1]) + 1
+        flag = trajectory.signals.get("grasped")
+        if flag is not None and np.any(flag == 1.0):
+            # moving[i] is the motion into step i + 1: the last grasped step k ends at moving[k].
+            start = max(start, int(np.flatnonzero(flag == 1.0)[-1]))
+        return moving[start:]
 
 
 @dataclass(frozen=True)

@@ -15,12 +15,15 @@ from video2stl.maniskill.train import TrainConfig, VectorEnv
 
 def make_training_env(config: TrainConfig, device: torch.device) -> VectorEnv:
     """The training env of ``config``; tensors come back on ``device``."""
+    from video2stl.maniskill.tasks import task_spec
     from video2stl.maniskill.vector_env import CpuVectorEnv
 
+    # The episode length the task's grounded bank assumes (TaskSpec.train_episode_steps).
+    steps = task_spec(config.task).train_episode_steps
     if config.reward_mode == "native":
         # No STL signal is scored: skip the CPU grasp contact query.
         return CpuVectorEnv(config.task, config.num_envs, config.num_workers, seed=config.seed,
-                            device=device, grasp_flag=False)
+                            device=device, grasp_flag=False, max_episode_steps=steps)
     from video2stl.grounding.artifact import GroundedBank
     from video2stl.maniskill.reward_wrapper import STLRewardWrapper
     from video2stl.maniskill.signals import reads_grasp_flag
@@ -28,7 +31,7 @@ def make_training_env(config: TrainConfig, device: torch.device) -> VectorEnv:
     assert config.bank_path is not None
     bank = GroundedBank.load(config.bank_path)
     env = CpuVectorEnv(config.task, config.num_envs, config.num_workers, seed=config.seed,
-                       device=device, grasp_flag=reads_grasp_flag(bank))
+                       device=device, grasp_flag=reads_grasp_flag(bank), max_episode_steps=steps)
     try:
         wrapped: VectorEnv = STLRewardWrapper(env, bank, config.reward_mode)
     except BaseException:

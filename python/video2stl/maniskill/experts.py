@@ -10,10 +10,11 @@ are state-based, so the expert's control mode does not matter for grounding.
 Controllers: PushCube-v1 — :mod:`.scripted_pusher` (numpy only, ``pd_ee_delta_pos``);
 StackCube-v1, PlaceSphere-v1, LiftPegUpright-v1 — :mod:`.planned_experts` (mplib screw motions,
 ``pd_joint_pos``; needs ``numpy<2``, see ``docs/MANISKILL_EXPERTS.md``). An episode's success is
-ManiSkill's ``info["success"]`` at its last step (success-at-end); an attempt whose outcome is
-not the one asked for (a failure mode that happens to succeed, a success run that fails, or a
-path mplib cannot plan) is discarded and retried with fresh seeds; every attempt is recorded in
-the dataset meta.
+ManiSkill's ``info["success"]`` at its last step (success-at-end; a kept success holds it over
+its last :data:`SUCCESS_HOLD_STEPS` states); an attempt whose outcome is not the one asked for
+(a failure mode that happens to succeed, a success run that fails or holds success too briefly,
+a path mplib cannot plan, or an episode longer than the task's training episode) is discarded
+and retried with fresh seeds; every attempt is recorded in the dataset meta.
 
 One command per task (``video2stl maniskill collect TASK -o FILE`` calls :func:`collect`)::
 
@@ -42,10 +43,11 @@ from video2stl.maniskill.tasks import SIM_BACKEND, task_spec
 
 Progress = Callable[[str], None]
 
+SUCCESS_HOLD_STEPS = 3
+"""Final states over which a successful episode must hold ManiSkill's success: the task's
+post-conditions (released, static) are kept for a few steps, not only touched at the end."""
 MAX_ATTEMPT_FACTOR = 10
 """An episode is retried at most this many times before collection gives up."""
-STEP_LIMIT = 250
-"""Control steps after which an expert episode is cut off (a hung plan)."""
 CONTROL_MODES = {
     "PushCube-v1": "pd_ee_delta_pos",
     "StackCube-v1": "pd_joint_pos",
@@ -101,6 +103,11 @@ class _Recorder:
     def _row(self, info: Any) -> dict[str, np.ndarray]:
         return {name: value[0] for name, value in signals_from_env(self.task, self.env,
                                                                    info).items()}
+
+    def success_held(self, states: int) -> bool:
+        """Whether ManiSkill's success holds in each of the last ``states`` recorded states."""
+        return len(self.rows) >= states and all(row["task_success"] > 0.5
+                                                for row in self.rows[-states:])
 
     def signals(self) -> dict[str, np.ndarray]:
         return {name: np.stack([row[name] for row in self.rows]) for name in self.rows[0]}
@@ -167,6 +174,16 @@ def _planned_episode(recorder: _Recorder, mode: str, rng: np.random.Generator) -
             "final_phase": phase, "ended_by": ended_by}
 
 
+def _planner_limits() -> dict[str, Any]:
+    from video2stl.maniskill import planned_experts as pe
+
+    return {"joint_vel_limits_rad_s": list(pe.PANDA_JOINT_VEL_LIMITS),
+            "joint_acc_limits_rad_s2": list(pe.PANDA_JOINT_ACC_LIMITS),
+            "gripper_steps": pe.GRIPPER_STEPS, "settle_steps": pe.SETTLE_STEPS,
+            "reach_height_m": pe.REACH_HEIGHT, "carry_clearance_m": pe.CARRY_CLEARANCE,
+            "retreat_height_m": pe.RETREAT_HEIGHT, "peg_swing_steps": pe.PEG_SWING_STEPS}
+
+
 def _versions() -> dict[str, str]:
     found = {"python": platform.python_version()}
     for package in PACKAGES:
@@ -184,7 +201,7 @@ def collect(
     successes: int,
     failures: int,
     seed: int = 0,
-    step_limit: int = STEP_LIMIT,
+    step_limit: int | None = None,
     command: str | None = None,
     progress: Progress | None = None,
 ) -> Path:
@@ -193,7 +210,9 @@ def collect(
 
     Episode ``k``'s env and controller seeds are drawn from ``numpy.random.default_rng(seed)``
     in order, so one ``seed`` reproduces the whole file. Failed episodes cycle through the
-    task's failure modes.
+    task's failure modes. An attempt still running after ``step_limit`` control steps (default:
+    the task's training episode length, ``TaskSpec.train_episode_steps``) is discarded, so every
+    kept episode is one the robot completes within an RL episode.
     """
     import gymnasium as gym
     import mani_skill.envs  # noqa: F401  (registers the ManiSkill tasks with gymnasium)
@@ -206,6 +225,9 @@ def collect(
             raise ValueError(f"{name} must be >= 0, got {value}")
     if successes + failures == 0:
         raise ValueError("ask for at least one episode")
+    step_limit = spec.train_episode_steps if step_limit is None else step_limit
+    if step_limit < 1:
+        raise ValueError(f"step_limit must be >= 1, got {step_limit}")
     planned = spec.env_id != "PushCube-v1"
     if planned:
         _check_planner_stack()
@@ -234,10 +256,13 @@ def collect(
                                      "success": None, "kept": False, "reason": str(exc)})
                     continue
                 success = recorder.success
-                kept = success == (mode == "success") and run["ended_by"] == "controller"
+                held = recorder.success_held(SUCCESS_HOLD_STEPS)
+                kept = (success == (mode == "success") and run["ended_by"] == "controller"
+                        and (held or mode != "success"))
                 attempts.append({"episode": episode, "attempt": attempt, "mode": mode,
                                  "env_seed": env_seed, "controller_seed": controller_seed,
-                                 "success": success, "kept": kept, "steps": recorder.steps})
+                                 "success": success, "kept": kept, "steps": recorder.steps,
+                                 "success_held": held, "ended_by": run["ended_by"]})
                 if kept:
                     signals = recorder.signals()
                     trajectories.append(Trajectory(
@@ -272,7 +297,12 @@ def collect(
         "episodes_failed": failures,
         "failure_modes": list(modes),
         "step_limit": step_limit,
-        "success_definition": 'ManiSkill info["success"] at the final step (success-at-end)',
+        "train_episode_steps": spec.train_episode_steps,
+        "registered_max_episode_steps": spec.max_episode_steps,
+        "planner_limits": _planner_limits() if planned else None,
+        "success_definition": 'ManiSkill info["success"] at the final step (success-at-end); '
+                              f"a kept success holds it over the last {SUCCESS_HOLD_STEPS} "
+                              "states",
         "signals": "video2stl.maniskill.signals.signals_from_env",
         "upright_axis": spec.upright_axis,
         "attempts": attempts,
@@ -295,7 +325,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--successes", type=int, default=60)
     parser.add_argument("--failures", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--step-limit", type=int, default=STEP_LIMIT)
+    parser.add_argument("--step-limit", type=int, default=None,
+                        help="discard attempts longer than this (default: the task's training "
+                             "episode length)")
     args = parser.parse_args(raw)
     command = shlex.join(["python", "-m", "video2stl.maniskill.experts", *raw])
     path = collect(args.task, args.output, successes=args.successes, failures=args.failures,

@@ -3,7 +3,9 @@
 Expert trajectories ``D+`` ground and filter a bank (paper Sec. 4.3, Algorithm 1 line 3). These
 controllers plan joint-space paths with mplib through the Panda planner shipped in the
 mani-skill 3.0.1 wheel (``PandaArmMotionPlanningSolver``: screw motions, time-parameterised at
-the env's control step, followed with ``pd_joint_pos`` actions). The grasp and place poses are
+the env's control step under the Panda's own joint speed and acceleration limits, followed with
+``pd_joint_pos`` actions), so an episode takes about as long as the real arm would: StackCube
+and PlaceSphere succeed within ManiSkill's 50-step episode, LiftPegUpright in about 60 steps. The grasp and place poses are
 computed here from the true simulator state; the sequences (reach, grasp, lift, carry, place,
 release, retreat) are this project's own. Each controller also has seeded failure modes that
 produce the failed trajectories the report ranks against the successful ones.
@@ -26,14 +28,22 @@ from video2stl.grounding.manipulation import up_component
 
 Vector = npt.NDArray[np.float64]
 
-JOINT_VEL_LIMIT = 2.0
-JOINT_ACC_LIMIT = 4.0
-"""Joint speed (rad/s) and acceleration (rad/s^2) limits of the time parameterisation: about
-60 % of the Panda's joint speed limits, so the planned episodes fit ~100 control steps."""
-GRIPPER_STEPS = 5
+PANDA_JOINT_VEL_LIMITS = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
+"""The Panda's joint speed limits (rad/s, joints 1-7; Franka's datasheet): the time
+parameterisation runs at these, as fast as the robot itself can move."""
+PANDA_JOINT_ACC_LIMITS = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+"""The Panda's joint acceleration limits (rad/s^2, joints 1-7; Franka's datasheet)."""
+GRIPPER_STEPS = 3
 """Control steps spent closing or opening the gripper."""
-LIFT_HEIGHT = 0.10
-"""Height (m) the grasped object is lifted above its start before it is carried."""
+REACH_HEIGHT = 0.02
+"""Height (m) above the grasp pose from which the hand descends onto the object."""
+CARRY_CLEARANCE = 0.015
+"""Height (m) above its place pose at which the grasped object is lifted and carried."""
+SETTLE_STEPS = 2
+"""Steps the hand holds the pose above the object, the grasp and the place pose: the arm lags
+the fast path, and fingers that descend or close while it still moves push the object away."""
+RETREAT_HEIGHT = 0.03
+"""Height (m) the opened hand moves up after the release."""
 
 
 class PlanningFailed(RuntimeError):
@@ -65,7 +75,7 @@ class PlannedParams:
             place_offset_x=float(offset[0]),
             place_offset_y=float(offset[1]),
             release_height=float(rng.uniform(0.003, 0.008)),
-            hold_steps=int(rng.integers(4, 11)),
+            hold_steps=int(rng.integers(3, 7)),
             tilt_fraction=float(rng.uniform(0.35, 0.6)) if mode == "partial_tilt" else 1.0,
         )
 
@@ -112,18 +122,23 @@ class _Planner:
         self.solver = PandaArmMotionPlanningSolver(
             env, debug=False, vis=False, base_pose=env.unwrapped.agent.robot.pose,
             visualize_target_grasp_pose=False, print_env_info=False,
-            joint_vel_limits=JOINT_VEL_LIMIT, joint_acc_limits=JOINT_ACC_LIMIT,
+            joint_vel_limits=np.asarray(PANDA_JOINT_VEL_LIMITS),
+            joint_acc_limits=np.asarray(PANDA_JOINT_ACC_LIMITS),
         )
         self.rrt_moves: list[str] = []
 
-    def move(self, pose: Any, what: str) -> None:
+    def move(self, pose: Any, what: str, settle: int = 0) -> None:
         """Screw motion to ``pose``; a joint-space RRT-Connect path where no screw path exists
-        (e.g. turning the peg through 90 deg passes a wrist singularity)."""
+        (e.g. turning the peg through 90 deg passes a wrist singularity). ``settle`` extra steps
+        repeat the last target, so the arm catches up with the path before the next phase."""
         try:
-            if not isinstance(self.solver.move_to_pose_with_screw(pose), int):
+            if not isinstance(self.solver.move_to_pose_with_screw(pose, refine_steps=settle),
+                              int):
                 return
             self.rrt_moves.append(what)
-            if not isinstance(self.solver.move_to_pose_with_RRTConnect(pose), int):
+            if not isinstance(self.solver.move_to_pose_with_RRTConnect(pose,
+                                                                       refine_steps=settle),
+                              int):
                 return
         except RuntimeError as exc:  # mplib's time parameterisation of a degenerate path
             raise PlanningFailed(f"no path to the {what} pose: {exc}") from exc
@@ -160,25 +175,30 @@ def _pick_and_place(env: Any, params: PlannedParams, obj: Any, closing_yaw: floa
     planner = _Planner(env)
     start = _first(obj.pose.p)
     grasp = top_down_grasp(base.agent, start, closing_yaw)
-    planner.move(_pose(grasp.p + np.array([0.0, 0.0, 0.05]), grasp.q), "reach")
-    planner.move(grasp, "grasp")
+    planner.move(_pose(grasp.p + np.array([0.0, 0.0, REACH_HEIGHT]), grasp.q), "reach",
+                 settle=SETTLE_STEPS)
+    planner.move(grasp, "grasp", settle=SETTLE_STEPS)
     planner.close()
-    lift = _pose(grasp.p + np.array([0.0, 0.0, LIFT_HEIGHT]), grasp.q)
-    planner.move(lift, "lift")
-    if params.mode == "truncated":
-        planner.hold(params.hold_steps)
-        return "lift"
     target = place_center + np.array([params.place_offset_x, params.place_offset_y,
                                       params.release_height])
     grip_offset = np.asarray(grasp.p) - start
-    above = target + grip_offset + np.array([0.0, 0.0, 0.04])
+    # Lift straight up to the carry height (the place pose plus a clearance), so the carry
+    # is a level move that passes over cube B or the bin wall.
+    carry_z = max(target[2] + CARRY_CLEARANCE, start[2] + CARRY_CLEARANCE)
+    lift = np.array([start[0], start[1], carry_z]) + grip_offset
+    planner.move(_pose(lift, grasp.q), "lift")
+    if params.mode == "truncated":
+        planner.hold(params.hold_steps)
+        return "lift"
+    above = np.array([target[0], target[1], carry_z]) + grip_offset
     planner.move(_pose(above, grasp.q), "carry")
-    planner.move(_pose(target + grip_offset, grasp.q), "place")
+    planner.move(_pose(target + grip_offset, grasp.q), "place", settle=SETTLE_STEPS)
     if params.mode == "no_release":
         planner.hold(params.hold_steps)
         return "place"
     planner.open()
-    planner.move(_pose(target + grip_offset + np.array([0.0, 0.0, 0.06]), grasp.q), "retreat")
+    planner.move(_pose(target + grip_offset + np.array([0.0, 0.0, RETREAT_HEIGHT]), grasp.q),
+                 "retreat")
     planner.hold(params.hold_steps)
     return "retreat"
 
@@ -210,8 +230,8 @@ PEG_PIVOT_GRIP = -0.6
 so the peg turns about the fingers' closing axis under gravity instead of staying level."""
 PEG_HAND_TILT = 1.0
 """Rotation (rad) of the hand about its closing axis after the lift, toward the hanging peg."""
-PEG_SWING_STEPS = 12
-"""Steps held at the top of the lift while the peg swings down to hang vertically."""
+PEG_SWING_STEPS = 2
+"""Steps held after the tilt while the peg, already within ~3 deg of vertical, damps its swing."""
 
 
 def lift_peg_upright(env: Any, params: PlannedParams) -> str:
@@ -233,14 +253,16 @@ def lift_peg_upright(env: Any, params: PlannedParams) -> str:
     # Fingers close across the peg: along world y, since the peg lies along world x.
     grasp = top_down_grasp(base.agent, grip, math.pi / 2 if _tcp_closing(base.agent)[1] > 0
                            else -math.pi / 2)
-    planner.move(_pose(grasp.p + np.array([0.0, 0.0, 0.05]), grasp.q), "reach")
-    planner.move(grasp, "grasp")
+    planner.move(_pose(grasp.p + np.array([0.0, 0.0, REACH_HEIGHT]), grasp.q), "reach",
+                 settle=SETTLE_STEPS)
+    planner.move(grasp, "grasp", settle=SETTLE_STEPS)
     firm = params.mode == "partial_tilt"
     planner.solver.close_gripper(t=GRIPPER_STEPS, gripper_state=-1.0 if firm else PEG_PIVOT_GRIP)
     hang = half_length + PEG_GRIP_FROM_CENTRE
     high = np.array([grip[0], grip[1], hang + 0.06])
     planner.move(_pose(high, grasp.q), "lift")
     # Tilt the hand about its closing axis toward the hanging peg: the pivot does the rest.
+    # (Lifting and tilting in one motion leaves the peg held ~25 deg off vertical.)
     tilted = grasp * _pose(np.zeros(3), axangle2quat([0.0, 1.0, 0.0],
                                                        PEG_HAND_TILT * params.tilt_fraction))
     planner.move(_pose(high, tilted.q), "tilt")
@@ -261,7 +283,7 @@ def lift_peg_upright(env: Any, params: PlannedParams) -> str:
         return "stand"
     planner.move(_pose(down, tilted.q), "stand")
     planner.open()
-    planner.move(_pose(down + np.array([0.0, 0.0, 0.06]), tilted.q), "retreat")
+    planner.move(_pose(down + np.array([0.0, 0.0, RETREAT_HEIGHT]), tilted.q), "retreat")
     planner.hold(params.hold_steps)
     return "retreat"
 
