@@ -29,8 +29,8 @@ def _span(values: list[int]) -> str:
 
 def main() -> int:
     """Print the Markdown table."""
-    print("| task | episode | successes | failures | attempts (discarded: failed / over length "
-          "/ unplannable) | steps, successes | steps, failures | first success step | success "
+    print("| task | episode | successes | failures | attempts (discarded: failed / success held "
+          "too briefly / over length / unplannable) | steps, successes | steps, failures | first success step | success "
           "held, final states | joint vel / acc limits | wall time |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for spec in TASKS.values():
@@ -46,7 +46,9 @@ def main() -> int:
         unplannable = sum(a["success"] is None for a in attempts)
         over = sum(a["success"] is not None and not a["kept"] and a.get("steps", 0) >= limit
                    for a in attempts)
-        failed = sum(not a["kept"] for a in attempts) - unplannable - over
+        brief = sum(a["mode"] == "success" and a["success"] is True and not a["kept"]
+                    and a.get("steps", 0) < limit for a in attempts)
+        failed = sum(not a["kept"] for a in attempts) - unplannable - over - brief
         first = [int(np.argmax(t.signals["task_success"] > 0.5)) for t in won]
         held = [int(t.length - f) for t, f in zip(won, first, strict=True)]
         limits = meta.get("planner_limits") or {}
@@ -54,7 +56,7 @@ def main() -> int:
         acc = limits.get("joint_acc_limits_rad_s2")
         joint = (f"{min(vel)}–{max(vel)} / {min(acc)}–{max(acc)}" if vel and acc else "—")
         print(f"| {spec.env_id} | {spec.train_episode_steps} | {len(won)} | {len(lost)} | "
-              f"{len(attempts)} ({failed} / {over} / {unplannable}) | "
+              f"{len(attempts)} ({failed} / {brief} / {over} / {unplannable}) | "
               f"{_span([t.meta['steps'] for t in won])} | "
               f"{_span([t.meta['steps'] for t in lost])} | {_span(first)} | {_span(held)} | "
               f"{joint} | {meta['generation_seconds']:.0f} s |")
