@@ -41,6 +41,10 @@ fn w3(c: &mut Criterion) {
     stream(c, "w3_push_pushcube_bank", &common::PUSHCUBE, &[1024, 4096], 50);
 }
 
+fn locomotion(c: &mut Criterion) {
+    stream(c, "push_locomotion_gpt_bank", &common::LOCOMOTION_GPT, &[8192], 30);
+}
+
 fn offline(c: &mut Criterion) {
     let prog = common::compile(&common::PUSHCUBE);
     let np = prog.columns().len();
@@ -57,6 +61,6 @@ fn offline(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(3));
-    targets = w2, w3, offline
+    targets = w2, w3, locomotion, offline
 }
 criterion_main!(benches);

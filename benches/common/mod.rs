@@ -59,3 +59,19 @@ pub const PUSHCUBE: [&str; 8] = [
 ];
 /// The K = 3 backbone of the prefix bench.
 pub const BACKBONE: &str = "F_[0,100](a AND F_[0,30](b AND F_[0,30](c)))";
+/// The paper's locomotion GPT-5.6 bank (`python/video2stl/data/banks/locomotion_gpt.json`, 11
+/// formulas, appendix table tab:gpt_specs) bound with the trot preset of `tab:gpt_parameters`:
+/// H = 30, h_c = 20, h_s = 10 (docs/GROUNDING.md).
+pub const LOCOMOTION_GPT: [&str; 11] = [
+    "G_[0,30](F_[0,20](Touchdown(front_left))) AND G_[0,30](F_[0,20](Touchdown(front_right))) AND G_[0,30](F_[0,20](Touchdown(hind_left))) AND G_[0,30](F_[0,20](Touchdown(hind_right)))",
+    "G_[0,30](F_[0,20](Liftoff(front_left))) AND G_[0,30](F_[0,20](Liftoff(front_right))) AND G_[0,30](F_[0,20](Liftoff(hind_left))) AND G_[0,30](F_[0,20](Liftoff(hind_right)))",
+    "G_[0,30](F_[0,20](Touchdown(front_left) AND Touchdown(hind_right))) AND G_[0,30](F_[0,20](Touchdown(front_right) AND Touchdown(hind_left)))",
+    "G_[0,30](F_[0,20](Liftoff(front_left) AND Liftoff(hind_right))) AND G_[0,30](F_[0,20](Liftoff(front_right) AND Liftoff(hind_left)))",
+    "G_[0,30](F_[0,20](Contact(front_left) AND Contact(hind_right))) AND G_[0,30](F_[0,20](Contact(front_right) AND Contact(hind_left)))",
+    "G_[0,30](F_[0,20](Swing(front_left) AND Swing(hind_right))) AND G_[0,30](F_[0,20](Swing(front_right) AND Swing(hind_left)))",
+    "G_[0,30](Touchdown(front_left) -> F_[0,10](Touchdown(front_right))) AND G_[0,30](Touchdown(front_right) -> F_[0,10](Touchdown(front_left))) AND G_[0,30](Touchdown(hind_left) -> F_[0,10](Touchdown(hind_right))) AND G_[0,30](Touchdown(hind_right) -> F_[0,10](Touchdown(hind_left)))",
+    "G_[0,30](Swing(front_left) -> F_[0,10](Swing(hind_left))) AND G_[0,30](Swing(hind_left) -> F_[0,10](Swing(front_left))) AND G_[0,30](Swing(front_right) -> F_[0,10](Swing(hind_right))) AND G_[0,30](Swing(hind_right) -> F_[0,10](Swing(front_right)))",
+    "G_[0,30](Trunk_height_stable(trunk)) AND G_[0,30](Trunk_pitch_stable(trunk))",
+    "G_[0,30](Support_count_at_least(2))",
+    "G_[0,30](Periodic_leg_motion(front_left)) AND G_[0,30](Periodic_leg_motion(front_right)) AND G_[0,30](Periodic_leg_motion(hind_left)) AND G_[0,30](Periodic_leg_motion(hind_right))",
+];
