@@ -9,6 +9,7 @@
 //! * [`window`]: sliding reductions whose cost does not grow with the window length.
 //! * [`batch`]: full robustness signals and rolling-window robustness (Sec. 4.6.1), offline.
 //! * [`incremental`]: trailing-window evaluation that recomputes only values not yet final.
+//! * [`lanes`]: the env-lane state of the online monitor (envs as the innermost axis).
 //! * [`monitor`]: the online rolling-window monitor (Sec. 4.6.1).
 //! * [`prefix`]: the causal prefix monitor for the long-horizon backbone (Sec. 4.6.2).
 //!
@@ -30,6 +31,7 @@ pub mod batch;
 pub mod error;
 pub mod formula;
 pub mod incremental;
+pub mod lanes;
 pub mod monitor;
 pub mod parser;
 pub mod pool;

@@ -2,14 +2,18 @@
 //!
 //! `push` returns, per environment, the robustness of every formula at the first sample of the
 //! trailing window `x[max(0, t-H) ..= t]` of the stream since the environment's last reset —
-//! the same numbers [`crate::batch::rolling`] gives, through the same incremental engine
-//! ([`crate::incremental`]): no history is copied, and only node values that are not final
-//! yet are recomputed.
+//! the same numbers [`crate::batch::rolling`] gives. With the hard semantics the state is laid
+//! out in env lanes ([`crate::lanes`]): every env runs the same program in lockstep, one lane
+//! operation per node and position. The smooth semantics, and horizons whose lane state would
+//! be much larger than the per-env rings, run the per-env incremental engine
+//! ([`crate::incremental`]) that the offline rolling robustness uses. Either way no history is
+//! copied, and only node values that are not final yet are updated.
 
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::incremental::{self, EnvRings, Plan, PushScratch};
+use crate::lanes::Lanes;
 use crate::program::{Program, Semantics};
 
 /// Fewer environments than this are pushed on the calling thread: handing them to the pool
@@ -23,15 +27,30 @@ thread_local! {
 /// One environment's share of a push: its rings, final markers and count, input and output row.
 type PushItem<'a> = (((&'a mut [f64], (&'a mut [usize], &'a mut usize)), &'a [f64]), &'a mut [f64]);
 
+/// Lane state is used while it is at most this many times the per-env rings (or this many
+/// samples, whichever is more): long horizons make every lane ring as long as the window.
+const LANE_GROWTH: usize = 8;
+const LANE_FLOOR: usize = 1 << 22;
+
+/// Per-env rings of the incremental engine.
+struct PerEnv {
+    plan: Plan,
+    rings: Vec<f64>,
+    final_next: Vec<usize>,
+}
+
+enum Engine {
+    Lanes(Lanes),
+    PerEnv(PerEnv),
+}
+
 /// A batched trailing-window monitor over a compiled bank.
 pub struct RollingMonitor {
     prog: Program,
-    plan: Plan,
+    engine: Engine,
     sem: Semantics,
     envs: usize,
     window: usize,
-    rings: Vec<f64>,
-    final_next: Vec<usize>,
     count: Vec<usize>,
 }
 
@@ -51,15 +70,27 @@ impl RollingMonitor {
             return Err(Error::invalid("num_envs", ">= 1", envs));
         }
         let plan = Plan::new(&prog, window);
-        let what = "num_envs × (predicates + nodes) × (window + 1)";
-        let rings = alloc(plan.env_len().and_then(|l| l.checked_mul(envs)), 0.0, what)?;
-        let final_next = alloc(plan.num_instrs().checked_mul(envs), 0usize, what)?;
+        let per_env = plan.env_len().and_then(|l| l.checked_mul(envs));
+        let lane_len = Lanes::state_len(&prog, envs, window);
+        let lanes_fit = match (lane_len, per_env) {
+            (Some(l), Some(p)) => l <= p.saturating_mul(LANE_GROWTH).max(LANE_FLOOR),
+            (Some(l), None) => l <= LANE_FLOOR,
+            (None, _) => false,
+        };
+        let lanes = if sem == Semantics::Hard && lanes_fit { Lanes::new(&prog, envs, window) } else { None };
+        let engine = match lanes {
+            Some(l) => Engine::Lanes(l),
+            None => {
+                let what = "num_envs × (predicates + nodes) × (window + 1)";
+                let rings = alloc(per_env, 0.0, what)?;
+                let final_next = alloc(plan.num_instrs().checked_mul(envs), 0usize, what)?;
+                Engine::PerEnv(PerEnv { plan, rings, final_next })
+            }
+        };
         Ok(RollingMonitor {
             count: vec![0; envs],
-            rings,
-            final_next,
+            engine,
             prog,
-            plan,
             sem,
             envs,
             window,
@@ -106,38 +137,52 @@ impl RollingMonitor {
         }
         let nf = self.prog.num_outputs();
         let mut out = vec![0.0; self.envs * nf];
-        if self.plan.num_instrs() == 0 {
-            self.count.iter_mut().for_each(|c| *c += 1);
-            return Ok(out);
+        match &mut self.engine {
+            Engine::Lanes(lanes) => lanes.push(margins, &mut out)?,
+            Engine::PerEnv(per_env) => Self::push_per_env(&self.prog, per_env, self.sem, &mut self.count, margins, &mut out)?,
         }
-        let (prog, plan, sem) = (&self.prog, &self.plan, self.sem);
+        self.count.iter_mut().for_each(|c| *c += 1);
+        Ok(out)
+    }
+
+    fn push_per_env(prog: &Program, per_env: &mut PerEnv, sem: Semantics, count: &mut [usize], margins: &[f64], out: &mut [f64]) -> Result<()> {
+        let np = prog.columns().len();
+        let nf = prog.num_outputs();
+        let envs = count.len();
+        let PerEnv { plan, rings, final_next } = per_env;
+        if plan.num_instrs() == 0 {
+            return Ok(());
+        }
+        let plan = &*plan;
+        // The per-env engine advances a copy of each count; the caller advances the counts.
         let job = |(((rings, (final_next, count)), row), orow): PushItem<'_>| {
             SCRATCH.with(|cell| {
-                let env = EnvRings { rings, final_next, count };
+                let mut t = *count;
+                let env = EnvRings { rings, final_next, count: &mut t };
                 incremental::push(prog, plan, sem, env, row, orow, &mut cell.borrow_mut());
             });
         };
         let env_len = plan.env_len().unwrap_or(0).max(1);
         let ni = plan.num_instrs().max(1);
-        if self.envs < PARALLEL_ENVS {
-            self.rings
+        if envs < PARALLEL_ENVS {
+            rings
                 .chunks_mut(env_len)
-                .zip(self.final_next.chunks_mut(ni).zip(self.count.iter_mut()))
+                .zip(final_next.chunks_mut(ni).zip(count.iter_mut()))
                 .zip(margins.chunks(np.max(1)))
                 .zip(out.chunks_mut(nf.max(1)))
                 .for_each(job);
         } else {
             crate::pool::pool()?.install(|| {
-                self.rings
+                rings
                     .par_chunks_mut(env_len)
-                    .zip(self.final_next.par_chunks_mut(ni).zip(self.count.par_iter_mut()))
+                    .zip(final_next.par_chunks_mut(ni).zip(count.par_iter_mut()))
                     .zip(margins.par_chunks(np.max(1)))
                     .zip(out.par_chunks_mut(nf.max(1)))
                     .with_min_len(PARALLEL_ENVS / 2)
                     .for_each(job);
             });
         }
-        Ok(out)
+        Ok(())
     }
 
     /// Starts the chosen environments over (all of them for `None`).
@@ -147,10 +192,16 @@ impl RollingMonitor {
                 return Err(Error::shape("mask", &[m.len()], format!("[{}] (num_envs)", self.envs)));
             }
         }
-        let ni = self.plan.num_instrs().max(1);
-        for (e, (fin, count)) in self.final_next.chunks_mut(ni).zip(self.count.iter_mut()).enumerate() {
+        for e in 0..self.envs {
             if mask.is_none_or(|m| m[e]) {
-                incremental::reset(fin, count);
+                self.count[e] = 0;
+                match &mut self.engine {
+                    Engine::Lanes(lanes) => lanes.reset(e),
+                    Engine::PerEnv(p) => {
+                        let ni = p.plan.num_instrs();
+                        incremental::reset(&mut p.final_next[e * ni..(e + 1) * ni], &mut self.count[e]);
+                    }
+                }
             }
         }
         Ok(())

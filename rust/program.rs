@@ -44,8 +44,9 @@ impl Semantics {
     }
 }
 
+/// One compiled node; children are indices of earlier instructions.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
-enum Instr {
+pub(crate) enum Instr {
     Atom(usize),
     Not(usize),
     And(Vec<usize>),
@@ -286,6 +287,11 @@ impl Program {
                 }
             }
         }
+    }
+
+    /// The instructions, children before parents.
+    pub(crate) fn instrs(&self) -> &[Instr] {
+        &self.instrs
     }
 
     /// Per instruction: the column it reads if it is an atom.

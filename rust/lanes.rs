@@ -1,0 +1,539 @@
+//! The env-lane engine of the online rolling monitor (Sec. 4.6.1), hard semantics.
+//!
+//! An RL loop pushes every environment in lockstep through the same compiled bank, so the
+//! state is laid out with environments as the innermost axis: tiles of up to [`TILE`] envs,
+//! and inside a tile `[slot][position][env]`. One lane operation (a `min`, `max` or negation
+//! over the contiguous values of all envs of a tile at one position) replaces a separate
+//! program run per env.
+//!
+//! Positions are counted on one clock shared by all envs (pushes since the monitor was built).
+//! An env's episode start is the position of its first sample after its last reset, and its
+//! trailing window at clock `T` starts at `s = max(T - H, start)`. Future-time operators only
+//! read forward, so a node's value at a position at or after `start` depends on that episode's
+//! samples alone: envs with different starts share every lane operation, and only the final
+//! read of each root at `s` is per env. A node is kept over the positions `[T - H + lo, T]` a
+//! root read at some `s` in `[T - H, T]` can reach (`lo` its smallest offset from a root).
+//!
+//! Only what later pushes need is kept per env: the history of each predicate column and each
+//! temporal node's accumulators, as far back as a reader looks. Boolean nodes and the current
+//! values of temporal nodes are recomputed every push into a per-tile arena that stays in
+//! cache (over the positions their readers need this push), so the bytes streamed per push are
+//! those of the persistent rings alone.
+//!
+//! A node at position `u` is final once `u + span <= T`, so a push changes each node only at
+//! its newest `span + 1` positions:
+//! * Boolean nodes are recomputed there pointwise from their operands;
+//! * a temporal node `F_[a,b](c)` / `G_[a,b](c)` keeps per position an accumulator: the
+//!   reduction of the child's *final* values in its window. One child value becomes final per
+//!   push (`c` at `T - span(c)`) and is folded into the at most `b - a + 1` accumulators whose
+//!   window holds it — a sliding structure that never revisits a final value. The child's
+//!   provisional positions `(T - span(c), T]` are reduced by one suffix scan per push (and one
+//!   prefix scan where a window ends before `T`) and joined to the accumulators; when
+//!   `span(c) = 0` there are none and the accumulator is the value itself.
+
+use rayon::prelude::*;
+
+use crate::formula::TemporalOp;
+use crate::program::{Instr, Program};
+
+/// Envs per tile: the length of one lane.
+pub const TILE: usize = 64;
+
+/// At least this many envs are pushed on the thread pool, one tile per task.
+pub const PARALLEL_ENVS: usize = 256;
+
+/// A ring of positions inside a tile: where it starts and how many positions it holds.
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    base: usize,
+    cap: usize,
+}
+
+impl Slot {
+    /// Start of position `p`'s lane of `w` envs.
+    #[inline]
+    fn at(self, p: usize, w: usize) -> usize {
+        self.base + (p % self.cap) * w
+    }
+}
+
+/// Where a node's current values live.
+#[derive(Debug, Clone, Copy)]
+enum Val {
+    /// In the persistent tile state.
+    Ring(Slot),
+    /// In the arena, lane `offset + (T - u)` for position `u`.
+    Arena(usize),
+}
+
+#[derive(Debug, Clone)]
+enum Op {
+    Atom(usize),
+    Not(usize),
+    And(Vec<usize>),
+    Or(Vec<usize>),
+    Implies(usize, usize),
+    Temporal { max: bool, a: usize, b: usize, child: usize },
+}
+
+#[derive(Debug, Clone)]
+struct Node {
+    op: Op,
+    /// Smallest offset from a root's read position (`None`: never read within a window).
+    lo: Option<usize>,
+    span: usize,
+    /// How far back from `T` readers read this node during a push.
+    need: usize,
+    val: Val,
+    /// The accumulators of a temporal node whose child has a span (its values are then in the
+    /// arena); a temporal node whose child has none keeps them as its values.
+    acc: Option<Slot>,
+}
+
+/// The lane layout of a bank for local horizon `H` and a number of envs.
+#[derive(Debug, Clone)]
+struct Layout {
+    nodes: Vec<Node>,
+    roots: Vec<usize>,
+    window: usize,
+    width: usize,
+    tile_len: usize,
+    arena_len: usize,
+    scan_len: usize,
+    preds: usize,
+}
+
+/// The env-lane state of a rolling monitor.
+pub struct Lanes {
+    layout: Layout,
+    /// Tiles of `tile_len` samples, `[slot][position][env]` inside each.
+    data: Vec<f64>,
+    /// Per env: the clock position of its first sample since its last reset.
+    start: Vec<usize>,
+    /// Position of the next sample.
+    clock: usize,
+}
+
+/// Per-thread buffers of a push: the arena, then the suffix and prefix scans.
+#[derive(Default)]
+struct Scratch {
+    arena: Vec<f64>,
+    scan: Vec<f64>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+fn op_of(ins: &Instr) -> Op {
+    match ins {
+        Instr::Atom(p) => Op::Atom(*p),
+        Instr::Not(c) => Op::Not(*c),
+        Instr::And(cs) => Op::And(cs.clone()),
+        Instr::Or(cs) => Op::Or(cs.clone()),
+        Instr::Implies(l, r) => Op::Implies(*l, *r),
+        Instr::Temporal { op, a, b, child } => Op::Temporal {
+            max: *op == TemporalOp::Eventually,
+            a: *a,
+            b: *b,
+            child: *child,
+        },
+    }
+}
+
+impl Layout {
+    fn new(prog: &Program, envs: usize, window: usize) -> Option<Layout> {
+        let crate::program::Reach { lo, span, .. } = prog.reach();
+        let width = envs.min(TILE);
+        let ops: Vec<Op> = prog.instrs().iter().map(op_of).collect();
+        let n = ops.len();
+        let tracked: Vec<Option<usize>> = lo.iter().map(|&l| (l <= window).then_some(l)).collect();
+        // How far back each node is read, parents before children.
+        let mut need = vec![0usize; n];
+        for &r in prog.roots() {
+            need[r] = window;
+        }
+        for i in (0..n).rev() {
+            if tracked[i].is_none() {
+                continue;
+            }
+            let own = need[i];
+            let mut raise = |c: usize, d: usize| {
+                let lim = tracked[c].map_or(0, |l| window - l);
+                need[c] = need[c].max(d.min(lim));
+            };
+            match &ops[i] {
+                Op::Atom(_) => {}
+                Op::Not(c) => raise(*c, own),
+                Op::And(cs) | Op::Or(cs) => cs.iter().for_each(|&c| raise(c, own)),
+                Op::Implies(l, r) => {
+                    raise(*l, own);
+                    raise(*r, own);
+                }
+                Op::Temporal { child, .. } => raise(*child, span[*child]),
+            }
+        }
+        let (mut next, mut arena, mut scan) = (0usize, 0usize, 0usize);
+        let mut nodes = Vec::with_capacity(n);
+        for i in 0..n {
+            let mut val = Val::Arena(0);
+            let mut acc = None;
+            if let Some(l) = tracked[i] {
+                let mut ring = |depth: usize| -> Option<Slot> {
+                    let cap = depth.checked_add(1)?;
+                    let slot = Slot { base: next, cap };
+                    next = next.checked_add(cap.checked_mul(width)?)?;
+                    Some(slot)
+                };
+                // Positions a push updates reach back min(span, H - lo).
+                let updated = span[i].min(window - l);
+                match &ops[i] {
+                    Op::Atom(_) => val = Val::Ring(ring(need[i])?),
+                    Op::Temporal { child, .. } if span[*child] == 0 => val = Val::Ring(ring(need[i].max(updated))?),
+                    Op::Temporal { child, .. } => {
+                        acc = Some(ring(need[i].max(updated))?);
+                        scan = scan.max(span[*child].min(window.saturating_add(1)));
+                    }
+                    _ => {}
+                }
+                if acc.is_some() || !matches!(ops[i], Op::Atom(_) | Op::Temporal { .. }) {
+                    val = Val::Arena(arena);
+                    arena = arena.checked_add(need[i].checked_add(1)?)?;
+                }
+            }
+            nodes.push(Node {
+                op: ops[i].clone(),
+                lo: tracked[i],
+                span: span[i],
+                need: need[i],
+                val,
+                acc,
+            });
+        }
+        Some(Layout {
+            nodes,
+            roots: prog.roots().to_vec(),
+            window,
+            width,
+            tile_len: next,
+            arena_len: arena.checked_mul(width)?,
+            scan_len: scan.checked_mul(2)?.checked_mul(width)?,
+            preds: prog.columns().len(),
+        })
+    }
+}
+
+impl Lanes {
+    /// Samples of state the lane layout of `prog` keeps for `envs` envs and horizon `window`
+    /// (`None` if that overflows).
+    pub fn state_len(prog: &Program, envs: usize, window: usize) -> Option<usize> {
+        let layout = Layout::new(prog, envs, window)?;
+        envs.div_ceil(layout.width.max(1)).checked_mul(layout.tile_len)
+    }
+
+    /// Lane state for `envs` envs, all starting at the first push; `None` if it cannot be
+    /// allocated.
+    pub fn new(prog: &Program, envs: usize, window: usize) -> Option<Lanes> {
+        let layout = Layout::new(prog, envs, window)?;
+        let len = envs.div_ceil(layout.width.max(1)).checked_mul(layout.tile_len)?;
+        let mut data = Vec::new();
+        data.try_reserve_exact(len).ok()?;
+        data.resize(len, 0.0);
+        Some(Lanes {
+            layout,
+            data,
+            start: vec![0; envs],
+            clock: 0,
+        })
+    }
+
+    /// Appends one sample per env (`margins` `[B, P]`, already validated) and writes the rolling
+    /// robustness `[B, F]` into `out`. On error nothing is changed.
+    pub fn push(&mut self, margins: &[f64], out: &mut [f64]) -> crate::error::Result<()> {
+        let Lanes { layout, data, start, clock } = self;
+        let t = *clock;
+        let (w, np, nf) = (layout.width, layout.preds, layout.roots.len());
+        if nf == 0 || layout.tile_len == 0 {
+            *clock = t + 1;
+            return Ok(());
+        }
+        let (layout, start) = (&*layout, &*start);
+        let job = |(i, (tile, orow)): (usize, (&mut [f64], &mut [f64]))| {
+            let envs = orow.len() / nf;
+            let rows = &margins[i * w * np..(i * w + envs) * np];
+            let starts = &start[i * w..i * w + envs];
+            SCRATCH.with(|cell| {
+                let Scratch { arena, scan } = &mut *cell.borrow_mut();
+                arena.resize(layout.arena_len, 0.0);
+                scan.resize(layout.scan_len, 0.0);
+                layout.push_tile(tile, t, rows, starts, orow, arena, scan);
+            });
+        };
+        if start.len() < PARALLEL_ENVS {
+            data.chunks_mut(layout.tile_len)
+                .zip(out.chunks_mut(w * nf))
+                .enumerate()
+                .for_each(job);
+        } else {
+            crate::pool::pool()?.install(|| {
+                data.par_chunks_mut(layout.tile_len)
+                    .zip(out.par_chunks_mut(w * nf))
+                    .enumerate()
+                    .for_each(job);
+            });
+        }
+        *clock = t + 1;
+        Ok(())
+    }
+
+    /// Starts env `e` over at the next push.
+    pub fn reset(&mut self, e: usize) {
+        self.start[e] = self.clock;
+    }
+}
+
+#[inline]
+fn pick<const MAX: bool>(x: f64, y: f64) -> f64 {
+    if MAX {
+        if x >= y {
+            x
+        } else {
+            y
+        }
+    } else if x <= y {
+        x
+    } else {
+        y
+    }
+}
+
+/// `dst[k] = pick(dst[k], src[k])`.
+#[inline]
+fn fold<const MAX: bool>(dst: &mut [f64], src: &[f64]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = pick::<MAX>(*d, s);
+    }
+}
+
+/// `dst[k] = pick(x[k], y[k])`.
+#[inline]
+fn join<const MAX: bool>(dst: &mut [f64], x: &[f64], y: &[f64]) {
+    for ((d, &x), &y) in dst.iter_mut().zip(x).zip(y) {
+        *d = pick::<MAX>(x, y);
+    }
+}
+
+/// Read access to the values computed so far in a push: the persistent rings below some
+/// node's own, and the arena below its own lanes.
+struct Reader<'a> {
+    nodes: &'a [Node],
+    tile: &'a [f64],
+    arena: &'a [f64],
+    t: usize,
+    w: usize,
+}
+
+impl<'a> Reader<'a> {
+    /// Node `c`'s lane at position `u` (`T - need(c) <= u <= T`).
+    #[inline]
+    fn lane(&self, c: usize, u: usize) -> &'a [f64] {
+        let s = match self.nodes[c].val {
+            Val::Ring(slot) => return &self.tile[slot.at(u, self.w)..slot.at(u, self.w) + self.w],
+            Val::Arena(off) => (off + (self.t - u)) * self.w,
+        };
+        &self.arena[s..s + self.w]
+    }
+}
+
+impl Layout {
+    /// One push for the envs of one tile: `rows` `[n, P]`, `starts` `[n]`, `out` `[n, F]`.
+    #[allow(clippy::too_many_arguments)]
+    fn push_tile(&self, tile: &mut [f64], t: usize, rows: &[f64], starts: &[usize], out: &mut [f64], arena: &mut [f64], scan: &mut [f64]) {
+        let (w, np, h) = (self.width, self.preds, self.window);
+        for node in &self.nodes {
+            let Some(lo) = node.lo else { continue };
+            // The oldest position kept, and the oldest this push can change.
+            let oldest = t.saturating_add(lo).saturating_sub(h);
+            let first = oldest.max(t.saturating_sub(node.span));
+            let from = oldest.max(t.saturating_sub(node.need));
+            let ring_base = match (node.val, node.acc) {
+                (_, Some(acc)) | (Val::Ring(acc), None) => acc.base,
+                (Val::Arena(_), None) => tile.len(),
+            };
+            let arena_base = match node.val {
+                Val::Arena(off) => off * w,
+                Val::Ring(_) => arena.len(),
+            };
+            let (tile_lo, ring) = tile.split_at_mut(ring_base);
+            let (arena_lo, own) = arena.split_at_mut(arena_base);
+            let rd = Reader {
+                nodes: &self.nodes,
+                tile: tile_lo,
+                arena: arena_lo,
+                t,
+                w,
+            };
+            // Lane of this node's arena values at position u.
+            let dst = |u: usize| (t - u) * w;
+            match &node.op {
+                &Op::Atom(p) => {
+                    if let Val::Ring(slot) = node.val {
+                        let d = slot.at(t, w) - slot.base;
+                        for (k, o) in ring[d..d + starts.len()].iter_mut().enumerate() {
+                            *o = rows[k * np + p];
+                        }
+                    }
+                }
+                Op::Not(c) => {
+                    for u in from..=t {
+                        for (o, &x) in own[dst(u)..dst(u) + w].iter_mut().zip(rd.lane(*c, u)) {
+                            *o = -x;
+                        }
+                    }
+                }
+                Op::And(cs) | Op::Or(cs) => {
+                    let is_and = matches!(node.op, Op::And(_));
+                    for u in from..=t {
+                        let o = &mut own[dst(u)..dst(u) + w];
+                        o.copy_from_slice(rd.lane(cs[0], u));
+                        for &c in &cs[1..] {
+                            if is_and {
+                                for (o, &x) in o.iter_mut().zip(rd.lane(c, u)) {
+                                    *o = o.min(x);
+                                }
+                            } else {
+                                for (o, &x) in o.iter_mut().zip(rd.lane(c, u)) {
+                                    *o = o.max(x);
+                                }
+                            }
+                        }
+                    }
+                }
+                Op::Implies(l, r) => {
+                    for u in from..=t {
+                        for ((o, &x), &y) in own[dst(u)..dst(u) + w].iter_mut().zip(rd.lane(*l, u)).zip(rd.lane(*r, u)) {
+                            *o = (-x).max(y);
+                        }
+                    }
+                }
+                &Op::Temporal { max, a, b, child } => {
+                    let win = Window {
+                        a,
+                        b,
+                        first,
+                        from,
+                        child,
+                        child_span: self.nodes[child].span,
+                        acc: node.acc.or(match node.val {
+                            Val::Ring(s) => Some(s),
+                            Val::Arena(_) => None,
+                        }),
+                        arena_values: node.acc.is_some(),
+                    };
+                    if max {
+                        win.update::<true>(&rd, ring, own, scan);
+                    } else {
+                        win.update::<false>(&rd, ring, own, scan);
+                    }
+                }
+            }
+        }
+        let rd = Reader {
+            nodes: &self.nodes,
+            tile,
+            arena,
+            t,
+            w,
+        };
+        let nf = self.roots.len();
+        for (k, &st) in starts.iter().enumerate() {
+            let s = t.saturating_sub(h).max(st);
+            for (o, &r) in out[k * nf..(k + 1) * nf].iter_mut().zip(&self.roots) {
+                *o = rd.lane(r, s)[k];
+            }
+        }
+    }
+}
+
+/// One push of a temporal node `F_[a,b]`/`G_[a,b]`: accumulators updated over `first ..= T`,
+/// values (when they live in the arena) written over `from ..= T`.
+struct Window {
+    a: usize,
+    b: usize,
+    first: usize,
+    from: usize,
+    child: usize,
+    child_span: usize,
+    acc: Option<Slot>,
+    arena_values: bool,
+}
+
+impl Window {
+    fn update<const MAX: bool>(&self, rd: &Reader<'_>, ring: &mut [f64], own: &mut [f64], scan: &mut [f64]) {
+        let Window { a, b, first, from, .. } = *self;
+        let (t, w) = (rd.t, rd.w);
+        let Some(acc) = self.acc else { return };
+        let ident = if MAX { f64::NEG_INFINITY } else { f64::INFINITY };
+        let at = |u: usize| acc.at(u, w) - acc.base;
+        // The newest position starts empty; the child value final at this push joins every
+        // accumulator whose window holds it.
+        ring[at(t)..at(t) + w].fill(ident);
+        if let Some(f) = t.checked_sub(self.child_span) {
+            if let Some(hi_u) = f.checked_sub(a) {
+                let lo_u = first.max(f.saturating_sub(b));
+                if lo_u <= hi_u {
+                    let c = rd.lane(self.child, f);
+                    for u in lo_u..=hi_u {
+                        fold::<MAX>(&mut ring[at(u)..at(u) + w], c);
+                    }
+                }
+            }
+        }
+        if !self.arena_values {
+            return;
+        }
+        let dst = |u: usize| (t - u) * w;
+        // The child's provisional positions v0 ..= T that some window reads.
+        let prov = t.checked_sub(self.child_span).map_or(0, |f| f + 1);
+        let v0 = prov.max(first.saturating_add(a));
+        if v0 > t {
+            for u in from..=t {
+                own[dst(u)..dst(u) + w].copy_from_slice(&ring[at(u)..at(u) + w]);
+            }
+            return;
+        }
+        let m = t - v0 + 1;
+        let (suf, rest) = scan.split_at_mut(m * w);
+        let pre = &mut rest[..m * w];
+        suf[(m - 1) * w..].copy_from_slice(rd.lane(self.child, t));
+        for j in (0..m - 1).rev() {
+            let (lo, hi) = suf.split_at_mut((j + 1) * w);
+            join::<MAX>(&mut lo[j * w..], rd.lane(self.child, v0 + j), &hi[..w]);
+        }
+        if first.saturating_add(b) < t {
+            pre[..w].copy_from_slice(rd.lane(self.child, v0));
+            for j in 1..m {
+                let (lo, hi) = pre.split_at_mut(j * w);
+                join::<MAX>(&mut hi[..w], &lo[(j - 1) * w..], rd.lane(self.child, v0 + j));
+            }
+        }
+        for u in from..=t {
+            let wl = u.saturating_add(a).max(prov);
+            let wr = u.saturating_add(b).min(t);
+            let o = &mut own[dst(u)..dst(u) + w];
+            let x = &ring[at(u)..at(u) + w];
+            if wl > wr || u < first {
+                o.copy_from_slice(x);
+            } else if wr == t {
+                join::<MAX>(o, x, &suf[(wl - v0) * w..(wl - v0 + 1) * w]);
+            } else if wl == v0 {
+                join::<MAX>(o, x, &pre[(wr - v0) * w..(wr - v0 + 1) * w]);
+            } else {
+                o.copy_from_slice(x);
+                for v in wl..=wr {
+                    fold::<MAX>(o, rd.lane(self.child, v));
+                }
+            }
+        }
+    }
+}
