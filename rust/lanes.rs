@@ -64,7 +64,14 @@ enum Val {
     Ring(Slot),
     /// In the arena, lane `offset + (T - u)` for position `u`.
     Arena(usize),
+    /// Not computed over lanes: read only by the final per-env read of the roots (directly or
+    /// through other such nodes), which evaluates it at each env's window start. A temporal
+    /// node keeps its suffix and prefix scans at this arena lane for that read.
+    Lazy(usize),
 }
+
+/// Nodes at most this deep below a root (through other lazy nodes) are evaluated lazily.
+const LAZY_DEPTH: usize = 16;
 
 #[derive(Debug, Clone)]
 enum Op {
@@ -173,6 +180,38 @@ impl Layout {
                 Op::Temporal { child, .. } => raise(*child, span[*child]),
             }
         }
+        // Which nodes only the per-env root read uses (parents before children).
+        let mut lazy = vec![false; n];
+        let mut lanes_read = vec![false; n];
+        let mut depth = vec![0usize; n];
+        for i in (0..n).rev() {
+            if tracked[i].is_none() {
+                continue;
+            }
+            let sc = |c: usize| span[c];
+            lazy[i] = !lanes_read[i]
+                && depth[i] < LAZY_DEPTH
+                && match &ops[i] {
+                    Op::Atom(_) => false,
+                    Op::Temporal { child, .. } => sc(*child) > 0,
+                    _ => true,
+                };
+            let kids: Vec<usize> = match &ops[i] {
+                Op::Atom(_) => Vec::new(),
+                Op::Not(c) => vec![*c],
+                Op::And(cs) | Op::Or(cs) => cs.clone(),
+                Op::Implies(l, r) => vec![*l, *r],
+                Op::Temporal { child, .. } => vec![*child],
+            };
+            let through = lazy[i] && !matches!(ops[i], Op::Temporal { .. });
+            for c in kids {
+                if through {
+                    depth[c] = depth[c].max(depth[i] + 1);
+                } else {
+                    lanes_read[c] = true;
+                }
+            }
+        }
         let (mut next, mut arena, mut scan) = (0usize, 0usize, 0usize);
         let mut nodes = Vec::with_capacity(n);
         for i in 0..n {
@@ -192,11 +231,17 @@ impl Layout {
                     Op::Temporal { child, .. } if span[*child] == 0 => val = Val::Ring(ring(need[i].max(updated))?),
                     Op::Temporal { child, .. } => {
                         acc = Some(ring(need[i].max(updated))?);
-                        scan = scan.max(span[*child].min(window.saturating_add(1)));
+                        let lanes = span[*child].min(window.saturating_add(1));
+                        scan = scan.max(lanes);
+                        if lazy[i] {
+                            val = Val::Lazy(arena);
+                            arena = arena.checked_add(lanes.checked_mul(2)?)?;
+                        }
                     }
+                    _ if lazy[i] => val = Val::Lazy(0),
                     _ => {}
                 }
-                if acc.is_some() || !matches!(ops[i], Op::Atom(_) | Op::Temporal { .. }) {
+                if !lazy[i] && (acc.is_some() || !matches!(ops[i], Op::Atom(_) | Op::Temporal { .. })) {
                     val = Val::Arena(arena);
                     arena = arena.checked_add(need[i].checked_add(1)?)?;
                 }
@@ -339,7 +384,7 @@ impl<'a> Reader<'a> {
     fn lane(&self, c: usize, u: usize) -> &'a [f64] {
         let s = match self.nodes[c].val {
             Val::Ring(slot) => return &self.tile[slot.at(u, self.w)..slot.at(u, self.w) + self.w],
-            Val::Arena(off) => (off + (self.t - u)) * self.w,
+            Val::Arena(off) | Val::Lazy(off) => (off + (self.t - u)) * self.w,
         };
         &self.arena[s..s + self.w]
     }
@@ -358,12 +403,15 @@ impl Layout {
             let from = oldest.max(t.saturating_sub(node.need));
             let ring_base = match (node.val, node.acc) {
                 (_, Some(acc)) | (Val::Ring(acc), None) => acc.base,
-                (Val::Arena(_), None) => tile.len(),
+                (Val::Arena(_) | Val::Lazy(_), None) => tile.len(),
             };
             let arena_base = match node.val {
-                Val::Arena(off) => off * w,
+                Val::Arena(off) | Val::Lazy(off) => off * w,
                 Val::Ring(_) => arena.len(),
             };
+            if matches!(node.val, Val::Lazy(_)) && !matches!(node.op, Op::Temporal { .. }) {
+                continue;
+            }
             let (tile_lo, ring) = tile.split_at_mut(ring_base);
             let (arena_lo, own) = arena.split_at_mut(arena_base);
             let rd = Reader {
@@ -426,9 +474,14 @@ impl Layout {
                         child_span: self.nodes[child].span,
                         acc: node.acc.or(match node.val {
                             Val::Ring(s) => Some(s),
-                            Val::Arena(_) => None,
+                            Val::Arena(_) | Val::Lazy(_) => None,
                         }),
                         arena_values: node.acc.is_some(),
+                        lazy: matches!(node.val, Val::Lazy(_)),
+                    };
+                    let (own, scan) = match node.val {
+                        Val::Lazy(_) => (&mut [][..], own),
+                        _ => (own, &mut *scan),
                     };
                     if max {
                         win.update::<true>(&rd, ring, own, scan);
@@ -449,8 +502,54 @@ impl Layout {
         for (k, &st) in starts.iter().enumerate() {
             let s = t.saturating_sub(h).max(st);
             for (o, &r) in out[k * nf..(k + 1) * nf].iter_mut().zip(&self.roots) {
-                *o = rd.lane(r, s)[k];
+                *o = self.value(&rd, r, s, k);
             }
+        }
+    }
+
+    /// Node `i` at position `s` for env `k` of the tile, after the lane pass of a push.
+    fn value(&self, rd: &Reader<'_>, i: usize, s: usize, k: usize) -> f64 {
+        let node = &self.nodes[i];
+        let Val::Lazy(scan) = node.val else {
+            return rd.lane(i, s)[k];
+        };
+        match &node.op {
+            Op::Not(c) => -self.value(rd, *c, s, k),
+            Op::And(cs) | Op::Or(cs) => {
+                let is_and = matches!(node.op, Op::And(_));
+                let mut v = self.value(rd, cs[0], s, k);
+                for &c in &cs[1..] {
+                    let x = self.value(rd, c, s, k);
+                    v = if is_and { v.min(x) } else { v.max(x) };
+                }
+                v
+            }
+            Op::Implies(l, r) => (-self.value(rd, *l, s, k)).max(self.value(rd, *r, s, k)),
+            &Op::Temporal { max, a, b, child } => {
+                let (t, w) = (rd.t, rd.w);
+                let Some(acc) = node.acc else {
+                    return rd.lane(i, s)[k];
+                };
+                let x = rd.tile[acc.at(s, w) + k];
+                let lo = node.lo.unwrap_or(0);
+                let first = t.saturating_add(lo).saturating_sub(self.window).max(t.saturating_sub(node.span));
+                let cs = self.nodes[child].span;
+                let prov = t.checked_sub(cs).map_or(0, |f| f + 1);
+                let v0 = prov.max(first.saturating_add(a));
+                let (wl, wr) = (s.saturating_add(a).max(prov), s.saturating_add(b).min(t));
+                let m = (t + 1).saturating_sub(v0);
+                let pick2 = |x: f64, y: f64| if max { pick::<true>(x, y) } else { pick::<false>(x, y) };
+                if s < first || wl > wr || v0 > t {
+                    x
+                } else if wr == t {
+                    pick2(x, rd.arena[(scan + wl - v0) * w + k])
+                } else if wl == v0 {
+                    pick2(x, rd.arena[(scan + m + wr - v0) * w + k])
+                } else {
+                    (wl..=wr).fold(x, |v, u| pick2(v, rd.lane(child, u)[k]))
+                }
+            }
+            Op::Atom(_) => rd.lane(i, s)[k],
         }
     }
 }
@@ -466,6 +565,8 @@ struct Window {
     child_span: usize,
     acc: Option<Slot>,
     arena_values: bool,
+    /// Only the scans are kept (for the per-env root read); no values are written.
+    lazy: bool,
 }
 
 impl Window {
@@ -497,6 +598,9 @@ impl Window {
         let prov = t.checked_sub(self.child_span).map_or(0, |f| f + 1);
         let v0 = prov.max(first.saturating_add(a));
         if v0 > t {
+            if self.lazy {
+                return;
+            }
             for u in from..=t {
                 own[dst(u)..dst(u) + w].copy_from_slice(&ring[at(u)..at(u) + w]);
             }
@@ -516,6 +620,9 @@ impl Window {
                 let (lo, hi) = pre.split_at_mut(j * w);
                 join::<MAX>(&mut hi[..w], &lo[(j - 1) * w..], rd.lane(self.child, v0 + j));
             }
+        }
+        if self.lazy {
+            return;
         }
         for u in from..=t {
             let wl = u.saturating_add(a).max(prov);

@@ -63,7 +63,7 @@ fn columns() -> Vec<String> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(40))]
+    #![proptest_config(ProptestConfig::with_cases(64))]
 
     #[test]
     fn lane_monitor_matches_direct_evaluation(texts in prop::collection::vec(formula_strategy(), 1..4), envs in envs_strategy(), window in 0usize..14, steps in 1usize..40, reset_rate in 0u32..4, seed in any::<u64>()) {
