@@ -11,8 +11,6 @@
 //! `(b_t - b_{t-1}) / K`, so the progress reward sums to at most 1 per episode. It reads only
 //! the samples pushed so far.
 
-use std::collections::VecDeque;
-
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -191,70 +189,125 @@ impl Backbone {
     }
 }
 
-/// The times a stage was reached that can still open the next stage's window `[w + lo, w + hi]`.
-/// With `lo = 0` the latest time dominates every earlier one, so it alone is kept.
-#[derive(Debug, Clone)]
-enum Witnesses {
-    Latest(Option<usize>),
-    All(VecDeque<usize>),
+/// Envs per block of state; blocks are stepped in parallel from two blocks on.
+pub const PARALLEL_ENVS: usize = 256;
+
+/// How the witnesses of one stage are kept: the times it was reached, as disjoint runs
+/// `[first, last]` merged whenever their windows `[w + lo, w + hi]` for the next stage touch,
+/// so a run opens exactly `[first + lo, last + hi]`. A ring of `cap` runs per env suffices:
+/// runs are dropped once `last + hi` is behind the time they are queried at (`lag` steps
+/// before the current one for a persistence stage), and live ones are separated by gaps of
+/// more than `hi - lo + 1` steps.
+#[derive(Debug, Clone, Copy)]
+struct RunRing {
+    lo: usize,
+    hi: usize,
+    lag: usize,
+    cap: usize,
+    /// Offsets in a block: head and length `[env]`, then runs `[env][cap][first, last]`.
+    head: usize,
+    len: usize,
+    runs: usize,
 }
 
-impl Witnesses {
-    fn clear(&mut self) {
-        match self {
-            Witnesses::Latest(w) => *w = None,
-            Witnesses::All(q) => q.clear(),
+/// Offsets of the per-env state inside one block of [`PARALLEL_ENVS`] envs.
+#[derive(Debug, Clone)]
+struct BlockLayout {
+    /// Steps since the reset `[env]`.
+    t: usize,
+    /// Furthest stage reached `[env]`.
+    reached: usize,
+    /// Length of the current run of steps where the persistence stage's condition holds.
+    run: usize,
+    /// Per stage but the last: its witness runs.
+    rings: Vec<RunRing>,
+    len: usize,
+}
+
+impl BlockLayout {
+    fn new(backbone: &Backbone) -> Option<BlockLayout> {
+        let n = PARALLEL_ENVS;
+        let stages = &backbone.stages;
+        let mut next = 3 * n;
+        let mut rings = Vec::new();
+        for k in 1..stages.len() {
+            let s = &stages[k];
+            let lag = s.hold.unwrap_or(0);
+            let gap = s.hi.saturating_sub(s.lo).saturating_add(2);
+            let cap = (s.lo.checked_add(lag)? / gap).checked_add(2)?;
+            let ring = RunRing {
+                lo: s.lo,
+                hi: s.hi,
+                lag,
+                cap,
+                head: next,
+                len: next.checked_add(n)?,
+                runs: next.checked_add(2 * n)?,
+            };
+            next = ring.runs.checked_add(n.checked_mul(cap)?.checked_mul(2)?)?;
+            rings.push(ring);
+        }
+        Some(BlockLayout {
+            t: 0,
+            reached: n,
+            run: 2 * n,
+            rings,
+            len: next,
+        })
+    }
+}
+
+impl RunRing {
+    /// Drops env `e`'s runs whose windows end before `q`.
+    #[inline]
+    fn prune(&self, st: &mut [usize], e: usize, q: usize) {
+        let (h, l) = (self.head + e, self.len + e);
+        while st[l] > 0 {
+            let last = st[self.runs + (e * self.cap + st[h]) * 2 + 1];
+            if last.saturating_add(self.hi) >= q {
+                break;
+            }
+            st[h] = (st[h] + 1) % self.cap;
+            st[l] -= 1;
         }
     }
 
-    fn record(&mut self, t: usize) {
-        match self {
-            Witnesses::Latest(w) => *w = Some(t),
-            Witnesses::All(q) => q.push_back(t),
-        }
+    /// Whether some witness `w` of env `e` has `w + lo <= q <= w + hi`.
+    #[inline]
+    fn admits(&self, st: &mut [usize], e: usize, q: usize) -> bool {
+        self.prune(st, e, q);
+        st[self.len + e] > 0 && st[self.runs + (e * self.cap + st[self.head + e]) * 2].saturating_add(self.lo) <= q
     }
 
-    /// Whether some witness `w` has `w + lo <= t <= w + hi`; drops witnesses too old for `t`.
-    fn admits(&mut self, t: usize, lo: usize, hi: usize) -> bool {
-        match self {
-            Witnesses::Latest(w) => w.is_some_and(|w| w.saturating_add(hi) >= t && w + lo <= t),
-            Witnesses::All(q) => {
-                while q.front().is_some_and(|&w| w.saturating_add(hi) < t) {
-                    q.pop_front();
-                }
-                q.front().is_some_and(|&w| w + lo <= t)
+    /// Records that env `e` reached the stage at step `t`.
+    #[inline]
+    fn record(&self, st: &mut [usize], e: usize, t: usize) {
+        if let Some(q) = t.checked_sub(self.lag) {
+            self.prune(st, e, q);
+        }
+        let (h, l) = (st[self.head + e], st[self.len + e]);
+        if l > 0 {
+            let back = self.runs + (e * self.cap + (h + l - 1) % self.cap) * 2;
+            if t <= st[back + 1].saturating_add(self.hi - self.lo).saturating_add(1) {
+                st[back + 1] = t;
+                return;
             }
         }
+        // The bound on live runs (see the type's note) keeps `l < cap` here.
+        let slot = self.runs + (e * self.cap + (h + l) % self.cap) * 2;
+        st[slot] = t;
+        st[slot + 1] = t;
+        st[self.len + e] = (l + 1).min(self.cap);
     }
 }
 
-#[derive(Debug, Clone, Default)]
-struct EnvState {
-    t: usize,
-    reached: usize,
-    witnesses: Vec<Witnesses>,
-    run: usize,
-    eligible: VecDeque<bool>,
-}
-
-impl EnvState {
-    fn clear(&mut self) {
-        self.t = 0;
-        self.reached = 0;
-        self.witnesses.iter_mut().for_each(Witnesses::clear);
-        self.run = 0;
-        self.eligible.clear();
-    }
-}
-
-/// Fewer environments than this are stepped on the calling thread.
-const PARALLEL_ENVS: usize = 512;
-
-
-/// Batched causal progress monitor over a [`Backbone`].
+/// Batched causal progress monitor over a [`Backbone`]: the state of all envs in flat arrays,
+/// blocks of [`PARALLEL_ENVS`] envs, each `[field][env]`.
 pub struct PrefixMonitor {
     backbone: Backbone,
-    envs: Vec<EnvState>,
+    layout: BlockLayout,
+    state: Vec<usize>,
+    envs: usize,
 }
 
 impl PrefixMonitor {
@@ -263,21 +316,21 @@ impl PrefixMonitor {
         if num_envs == 0 {
             return Err(Error::invalid("num_envs", ">= 1", num_envs));
         }
-        let k = backbone.num_stages();
-        let proto = EnvState {
-            witnesses: (0..k)
-                .map(|i| match backbone.stages.get(i + 1) {
-                    Some(next) if next.lo > 0 => Witnesses::All(VecDeque::new()),
-                    _ => Witnesses::Latest(None),
-                })
-                .collect(),
-            ..EnvState::default()
-        };
-        let mut envs = Vec::new();
-        envs.try_reserve_exact(num_envs)
-            .map_err(|_| Error::invalid("num_envs", "small enough to allocate", num_envs))?;
-        envs.resize(num_envs, proto);
-        Ok(PrefixMonitor { backbone, envs })
+        let too_big = || Error::invalid("num_envs", "small enough to allocate with these stage windows", num_envs);
+        let layout = BlockLayout::new(&backbone).ok_or_else(too_big)?;
+        let len = num_envs
+            .div_ceil(PARALLEL_ENVS)
+            .checked_mul(layout.len)
+            .ok_or_else(too_big)?;
+        let mut state = Vec::new();
+        state.try_reserve_exact(len).map_err(|_| too_big())?;
+        state.resize(len, 0);
+        Ok(PrefixMonitor {
+            backbone,
+            layout,
+            state,
+            envs: num_envs,
+        })
     }
 
     /// Number of stages `K`.
@@ -287,17 +340,23 @@ impl PrefixMonitor {
 
     /// Number of environments.
     pub fn num_envs(&self) -> usize {
-        self.envs.len()
+        self.envs
+    }
+
+    fn field(&self, offset: usize) -> Vec<usize> {
+        (0..self.envs)
+            .map(|e| self.state[(e / PARALLEL_ENVS) * self.layout.len + offset + e % PARALLEL_ENVS])
+            .collect()
     }
 
     /// Furthest stage `b_t` reached by each environment.
     pub fn stages(&self) -> Vec<usize> {
-        self.envs.iter().map(|e| e.reached).collect()
+        self.field(self.layout.reached)
     }
 
     /// Steps since each environment's last reset.
     pub fn steps(&self) -> Vec<usize> {
-        self.envs.iter().map(|e| e.t).collect()
+        self.field(self.layout.t)
     }
 
     /// The column order `step` reads.
@@ -308,38 +367,35 @@ impl PrefixMonitor {
     /// Consumes one sample per environment (`[B, P]`) and returns the progress reward `[B]`.
     pub fn step(&mut self, margins: &[f64]) -> Result<Vec<f64>> {
         let np = self.backbone.columns.len();
-        let b = self.envs.len();
+        let b = self.envs;
         if margins.len() != b * np {
             return Err(Error::shape("margins", &[margins.len()], format!("[{b}, {np}] (num_envs, predicates)")));
         }
         if let Some(i) = margins.iter().position(|v| v.is_nan()) {
             return Err(Error::NanMargin {
                 env: i / np,
-                time: self.envs[i / np].t,
+                time: self.steps()[i / np],
                 predicate: self.backbone.columns[i % np].clone(),
             });
         }
-        let backbone = &self.backbone;
-        let k = backbone.num_stages() as f64;
+        let (backbone, layout) = (&self.backbone, &self.layout);
         let mut out = vec![0.0; b];
-        let job = |((env, row), reward): ((&mut EnvState, &[f64]), &mut f64)| {
-            let before = env.reached;
-            advance(backbone, env, row);
-            *reward = (env.reached - before) as f64 / k;
+        let job = |(i, (st, reward)): (usize, (&mut [usize], &mut [f64]))| {
+            let rows = &margins[i * PARALLEL_ENVS * np..(i * PARALLEL_ENVS + reward.len()) * np];
+            advance(backbone, layout, st, rows, reward);
         };
-        if self.envs.len() < PARALLEL_ENVS {
-            self.envs
-                .iter_mut()
-                .zip(margins.chunks(np.max(1)))
-                .zip(out.iter_mut())
+        if b <= PARALLEL_ENVS {
+            self.state
+                .chunks_mut(layout.len)
+                .zip(out.chunks_mut(PARALLEL_ENVS))
+                .enumerate()
                 .for_each(job);
         } else {
             crate::pool::pool()?.install(|| {
-                self.envs
-                    .par_iter_mut()
-                    .zip(margins.par_chunks(np.max(1)))
-                    .zip(out.par_iter_mut())
-                    .with_min_len(PARALLEL_ENVS / 2)
+                self.state
+                    .par_chunks_mut(layout.len)
+                    .zip(out.par_chunks_mut(PARALLEL_ENVS))
+                    .enumerate()
                     .for_each(job);
             });
         }
@@ -349,16 +405,22 @@ impl PrefixMonitor {
     /// Starts the chosen environments over (all of them for `None`).
     pub fn reset(&mut self, mask: Option<&[bool]>) -> Result<()> {
         if let Some(m) = mask {
-            if m.len() != self.envs.len() {
-                return Err(Error::shape("mask", &[m.len()], format!("[{}] (num_envs)", self.envs.len())));
+            if m.len() != self.envs {
+                return Err(Error::shape("mask", &[m.len()], format!("[{}] (num_envs)", self.envs)));
             }
-            for (env, &r) in self.envs.iter_mut().zip(m) {
-                if r {
-                    env.clear();
+        }
+        let layout = &self.layout;
+        for (block, st) in self.state.chunks_mut(layout.len).enumerate() {
+            for e in 0..PARALLEL_ENVS.min(self.envs - block * PARALLEL_ENVS) {
+                if mask.is_none_or(|m| m[block * PARALLEL_ENVS + e]) {
+                    st[layout.t + e] = 0;
+                    st[layout.reached + e] = 0;
+                    st[layout.run + e] = 0;
+                    for r in &layout.rings {
+                        st[r.len + e] = 0;
+                    }
                 }
             }
-        } else {
-            self.envs.iter_mut().for_each(EnvState::clear);
         }
         Ok(())
     }
@@ -368,39 +430,50 @@ fn holds(stage: &Stage, row: &[f64]) -> bool {
     stage.cond.robustness(row) >= 0.0
 }
 
-/// Whether stage `k` may be reached at step `t`: inside the first window for `k = 0`, else
-/// within `[w + lo, w + hi]` of some witness `w` of stage `k - 1`.
-fn may_enter(backbone: &Backbone, env: &mut EnvState, k: usize, t: usize) -> bool {
-    let s = &backbone.stages[k];
-    if k == 0 {
-        return s.lo <= t && t <= s.hi;
-    }
-    env.witnesses[k - 1].admits(t, s.lo, s.hi)
-}
-
-fn advance(backbone: &Backbone, env: &mut EnvState, row: &[f64]) {
-    let t = env.t;
-    let last = backbone.stages.len() - 1;
-    for k in 0..=last {
-        let stage = &backbone.stages[k];
-        let enter = may_enter(backbone, env, k, t);
-        let reached = match stage.hold {
-            None => enter && holds(stage, row),
-            Some(g) => {
-                env.eligible.push_back(enter);
-                if env.eligible.len() > g + 1 {
-                    env.eligible.pop_front();
+/// One step of the envs of one block (`rows` `[n, P]`, `reward` `[n]`).
+fn advance(backbone: &Backbone, layout: &BlockLayout, st: &mut [usize], rows: &[f64], reward: &mut [f64]) {
+    let stages = &backbone.stages;
+    let last = stages.len() - 1;
+    let np = backbone.columns.len();
+    let k_total = stages.len() as f64;
+    for (e, r) in reward.iter_mut().enumerate() {
+        let row = &rows[e * np..(e + 1) * np];
+        let t = st[layout.t + e];
+        let before = st[layout.reached + e];
+        for (k, stage) in stages.iter().enumerate() {
+            // Stage k is entered at q (its window opens there): q = t, or the start of the
+            // persistence run for a G_[0,g] stage.
+            let reached = match stage.hold {
+                None => {
+                    let enter = if k == 0 {
+                        stage.lo <= t && t <= stage.hi
+                    } else {
+                        layout.rings[k - 1].admits(st, e, t)
+                    };
+                    enter && holds(stage, row)
                 }
-                env.run = if holds(stage, row) { env.run + 1 } else { 0 };
-                env.run > g && env.eligible.len() == g + 1 && env.eligible.front() == Some(&true)
-            }
-        };
-        if reached {
-            env.reached = env.reached.max(k + 1);
-            if k < last {
-                env.witnesses[k].record(t);
+                Some(g) => {
+                    let run = if holds(stage, row) { st[layout.run + e] + 1 } else { 0 };
+                    st[layout.run + e] = run;
+                    run > g
+                        && t.checked_sub(g).is_some_and(|q| {
+                            if k == 0 {
+                                stage.lo <= q && q <= stage.hi
+                            } else {
+                                layout.rings[k - 1].admits(st, e, q)
+                            }
+                        })
+                }
+            };
+            if reached {
+                let r = st[layout.reached + e].max(k + 1);
+                st[layout.reached + e] = r;
+                if k < last {
+                    layout.rings[k].record(st, e, t);
+                }
             }
         }
+        st[layout.t + e] = t + 1;
+        *r = (st[layout.reached + e] - before) as f64 / k_total;
     }
-    env.t += 1;
 }

@@ -8,6 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use video2stl::batch::{rolling, Dims};
 use video2stl::lanes::{PARALLEL_ENVS, TILE};
+use video2stl::prefix::PARALLEL_ENVS as PREFIX_BLOCK;
 use video2stl::{Backbone, Formula, Node, PrefixMonitor, Program, RollingMonitor, Semantics, TemporalOp};
 
 /// Hard robustness of `node` at time `t` of the trace `x[t][p]`, windows clipped at its end.
@@ -55,7 +56,7 @@ fn sample(rng: &mut ChaCha8Rng) -> f64 {
 
 /// Env counts around the lane width and the parallel threshold.
 fn envs_strategy() -> impl Strategy<Value = usize> {
-    prop_oneof![1usize..4, TILE - 1..TILE + 3, PARALLEL_ENVS - 1..PARALLEL_ENVS + 70]
+    prop_oneof![1usize..4, TILE - 1..TILE + 3, PARALLEL_ENVS - 1..PARALLEL_ENVS + 70, PREFIX_BLOCK - 1..PREFIX_BLOCK + 3]
 }
 
 fn columns() -> Vec<String> {
