@@ -153,3 +153,49 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    // Cheap cases; witness runs only overflow a too-small ring on rare chains of samples.
+    #![proptest_config(ProptestConfig::with_cases(1500))]
+
+    #[test]
+    fn prefix_runs_with_late_tight_windows_match_brute_force(k in 2usize..4, bounds in prop::collection::vec((0u64..9, 0u64..3), 4), hold in prop::option::of(0u64..5), x in prop::collection::vec(prop::collection::vec(prop_oneof![Just(1.0f64), Just(-1.0)], 3), 1..40)) {
+        let names = ["a", "b", "c"];
+        let mut text = match hold {
+            Some(g) => format!("G_[0,{g}]({})", names[k - 1]),
+            None => names[k - 1].to_string(),
+        };
+        for i in (0..k).rev() {
+            let (lo, w) = bounds[i];
+            let inner = if i + 1 == k { text.clone() } else { format!("{} AND {}", names[i], text) };
+            text = format!("F_[{lo},{}]({inner})", lo + w);
+        }
+        let f = Formula::parse(&text, &BTreeMap::new()).unwrap();
+        let mut pm = PrefixMonitor::new(Backbone::from_formula(&f, &columns()).unwrap(), 1).unwrap();
+        let g = hold.unwrap_or(0) as usize;
+        // reach[stage][u]: the stage is reached at step u by some chain of witnesses.
+        let mut reach: Vec<Vec<bool>> = vec![Vec::new(); k];
+        for t in 0..x.len() {
+            pm.step(&x[t]).unwrap();
+            for stage in 0..k {
+                let (lo, w) = bounds[stage];
+                let (lo, hi) = (lo as usize, (lo + w) as usize);
+                let opens = |tau: usize, reach: &Vec<Vec<bool>>| {
+                    if stage == 0 {
+                        lo <= tau && tau <= hi
+                    } else {
+                        (0..=tau).any(|p| reach[stage - 1][p] && p + lo <= tau && tau <= p + hi)
+                    }
+                };
+                let r = if stage + 1 == k && hold.is_some() {
+                    t >= g && opens(t - g, &reach) && (t - g..=t).all(|v| x[v][stage] >= 0.0)
+                } else {
+                    opens(t, &reach) && x[t][stage] >= 0.0
+                };
+                reach[stage].push(r);
+            }
+            let best = (0..k).filter(|&s| reach[s].iter().any(|&r| r)).map(|s| s + 1).max().unwrap_or(0);
+            prop_assert_eq!(pm.stages()[0], best, "{} at t={}", text, t);
+        }
+    }
+}
