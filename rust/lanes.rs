@@ -311,7 +311,7 @@ impl Lanes {
                 let Scratch { arena, scan } = &mut *cell.borrow_mut();
                 arena.resize(layout.arena_len, 0.0);
                 scan.resize(layout.scan_len, 0.0);
-                layout.push_tile(tile, t, rows, starts, orow, arena, scan);
+                push_tile(layout, tile, t, rows, starts, orow, arena, scan);
             });
         };
         if start.len() < PARALLEL_ENVS {
@@ -335,6 +335,26 @@ impl Lanes {
     pub fn reset(&mut self, e: usize) {
         self.start[e] = self.clock;
     }
+}
+
+/// [`Layout::push_tile`], compiled for AVX2 where the CPU has it (four lanes per instruction
+/// instead of two; the lane loops are the same code).
+#[allow(clippy::too_many_arguments)]
+fn push_tile(layout: &Layout, tile: &mut [f64], t: usize, rows: &[f64], starts: &[usize], out: &mut [f64], arena: &mut [f64], scan: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of the call.
+        unsafe { push_tile_avx2(layout, tile, t, rows, starts, out, arena, scan) };
+        return;
+    }
+    layout.push_tile(tile, t, rows, starts, out, arena, scan);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn push_tile_avx2(layout: &Layout, tile: &mut [f64], t: usize, rows: &[f64], starts: &[usize], out: &mut [f64], arena: &mut [f64], scan: &mut [f64]) {
+    layout.push_tile(tile, t, rows, starts, out, arena, scan);
 }
 
 #[inline]
@@ -393,6 +413,7 @@ impl<'a> Reader<'a> {
 impl Layout {
     /// One push for the envs of one tile: `rows` `[n, P]`, `starts` `[n]`, `out` `[n, F]`.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn push_tile(&self, tile: &mut [f64], t: usize, rows: &[f64], starts: &[usize], out: &mut [f64], arena: &mut [f64], scan: &mut [f64]) {
         let (w, np, h) = (self.width, self.preds, self.window);
         for node in &self.nodes {
@@ -570,6 +591,7 @@ struct Window {
 }
 
 impl Window {
+    #[inline(always)]
     fn update<const MAX: bool>(&self, rd: &Reader<'_>, ring: &mut [f64], own: &mut [f64], scan: &mut [f64]) {
         let Window { a, b, first, from, .. } = *self;
         let (t, w) = (rd.t, rd.w);
