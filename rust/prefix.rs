@@ -258,6 +258,16 @@ impl BlockLayout {
 }
 
 impl RunRing {
+    /// `i mod cap` for `i < 2 cap`.
+    #[inline]
+    fn wrap(&self, i: usize) -> usize {
+        if i >= self.cap {
+            i - self.cap
+        } else {
+            i
+        }
+    }
+
     /// Drops env `e`'s runs whose windows end before `q`.
     #[inline]
     fn prune(&self, st: &mut [usize], e: usize, q: usize) {
@@ -267,7 +277,7 @@ impl RunRing {
             if last.saturating_add(self.hi) >= q {
                 break;
             }
-            st[h] = (st[h] + 1) % self.cap;
+            st[h] = self.wrap(st[h] + 1);
             st[l] -= 1;
         }
     }
@@ -287,14 +297,14 @@ impl RunRing {
         }
         let (h, l) = (st[self.head + e], st[self.len + e]);
         if l > 0 {
-            let back = self.runs + (e * self.cap + (h + l - 1) % self.cap) * 2;
+            let back = self.runs + (e * self.cap + self.wrap(h + l - 1)) * 2;
             if t <= st[back + 1].saturating_add(self.hi - self.lo).saturating_add(1) {
                 st[back + 1] = t;
                 return;
             }
         }
         // The bound on live runs (see the type's note) keeps `l < cap` here.
-        let slot = self.runs + (e * self.cap + (h + l) % self.cap) * 2;
+        let slot = self.runs + (e * self.cap + self.wrap(h + l)) * 2;
         st[slot] = t;
         st[slot + 1] = t;
         st[self.len + e] = (l + 1).min(self.cap);
