@@ -230,8 +230,7 @@ impl BlockLayout {
         let stages = &backbone.stages;
         let mut next = 3 * n;
         let mut rings = Vec::new();
-        for k in 1..stages.len() {
-            let s = &stages[k];
+        for s in &stages[1..] {
             let lag = s.hold.unwrap_or(0);
             let gap = s.hi.saturating_sub(s.lo).saturating_add(2);
             let cap = (s.lo.checked_add(lag)? / gap).checked_add(2)?;
