@@ -12,9 +12,16 @@ fn w1(c: &mut Criterion) {
     let mut group = c.benchmark_group("w1_full_signal");
     for t in [1_000usize, 10_000, 100_000] {
         let x = common::random_walk(t, 3, 1);
-        let d = Dims { envs: 1, time: t, preds: 3 };
+        let d = Dims {
+            envs: 1,
+            time: t,
+            preds: 3,
+        };
         group.throughput(Throughput::Elements(t as u64));
-        for (name, sem) in [("hard", Semantics::Hard), ("smooth_b10", Semantics::smooth(10.0, 10.0).unwrap())] {
+        for (name, sem) in [
+            ("hard", Semantics::Hard),
+            ("smooth_b10", Semantics::smooth(10.0, 10.0).unwrap()),
+        ] {
             group.bench_with_input(BenchmarkId::new(name, t), &x, |b, x| {
                 b.iter(|| robustness(&prog, black_box(x), d, sem).unwrap());
             });
@@ -30,9 +37,16 @@ fn batched(c: &mut Criterion) {
     for envs in [64usize, 512] {
         let t = 200;
         let x = common::random_walk(envs * t, np, 2);
-        let d = Dims { envs, time: t, preds: np };
+        let d = Dims {
+            envs,
+            time: t,
+            preds: np,
+        };
         group.throughput(Throughput::Elements((envs * t) as u64));
-        for (name, sem) in [("hard", Semantics::Hard), ("smooth_b10", Semantics::smooth(10.0, 10.0).unwrap())] {
+        for (name, sem) in [
+            ("hard", Semantics::Hard),
+            ("smooth_b10", Semantics::smooth(10.0, 10.0).unwrap()),
+        ] {
             group.bench_with_input(BenchmarkId::new(name, envs), &x, |b, x| {
                 b.iter(|| robustness(&prog, black_box(x), d, sem).unwrap());
             });

@@ -15,7 +15,10 @@ fn stream(c: &mut Criterion, group_name: &str, texts: &[&str], envs_list: &[usiz
         let steps = 256;
         let x = common::random_walk(steps * envs, np, 3);
         group.throughput(Throughput::Elements(envs as u64));
-        for (name, sem) in [("hard", Semantics::Hard), ("smooth_b10", Semantics::smooth(10.0, 10.0).unwrap())] {
+        for (name, sem) in [
+            ("hard", Semantics::Hard),
+            ("smooth_b10", Semantics::smooth(10.0, 10.0).unwrap()),
+        ] {
             let mut mon = RollingMonitor::new(prog.clone(), envs, window, sem).unwrap();
             for s in 0..window + 1 {
                 mon.push(&x[s * envs * np..(s + 1) * envs * np]).unwrap();
@@ -53,7 +56,20 @@ fn offline(c: &mut Criterion) {
     let x = common::random_walk(t, np, 4);
     group.throughput(Throughput::Elements(t as u64));
     group.bench_function(BenchmarkId::new("hard", t), |b| {
-        b.iter(|| rolling(&prog, black_box(&x), Dims { envs: 1, time: t, preds: np }, 50, Semantics::Hard).unwrap());
+        b.iter(|| {
+            rolling(
+                &prog,
+                black_box(&x),
+                Dims {
+                    envs: 1,
+                    time: t,
+                    preds: np,
+                },
+                50,
+                Semantics::Hard,
+            )
+            .unwrap()
+        });
     });
     group.finish();
 }

@@ -40,7 +40,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let prog = common::compile(texts);
         let row = envs * prog.columns().len();
         let x = common::random_walk(64 * envs, prog.columns().len(), 3);
-        let sem = if rest.first().is_some_and(|s| s == "smooth") { Semantics::smooth(10.0, 10.0)? } else { Semantics::Hard };
+        let sem = if rest.first().is_some_and(|s| s == "smooth") {
+            Semantics::smooth(10.0, 10.0)?
+        } else {
+            Semantics::Hard
+        };
         let mut mon = RollingMonitor::new(prog, envs, window, sem)?;
         for s in 0..pushes {
             total += mon.push(&x[(s % 64) * row..(s % 64 + 1) * row])?[0];

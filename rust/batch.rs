@@ -32,7 +32,11 @@ pub fn validate(prog: &Program, x: &[f64], d: Dims) -> Result<()> {
         ));
     }
     if x.len() != d.envs * d.time * d.preds {
-        return Err(Error::shape("margins", &[x.len()], format!("{} values", d.envs * d.time * d.preds)));
+        return Err(Error::shape(
+            "margins",
+            &[x.len()],
+            format!("{} values", d.envs * d.time * d.preds),
+        ));
     }
     if let Some(i) = x.iter().position(|v| v.is_nan()) {
         let p = i % d.preds;
@@ -118,7 +122,9 @@ pub fn robustness(prog: &Program, x: &[f64], d: Dims, sem: Semantics) -> Result<
         });
     };
     if d.envs * d.time < SEQUENTIAL_SAMPLES {
-        x.chunks(env_in.max(1)).zip(out.chunks_mut((d.time * nf).max(1))).for_each(job);
+        x.chunks(env_in.max(1))
+            .zip(out.chunks_mut((d.time * nf).max(1)))
+            .for_each(job);
     } else {
         crate::pool::pool()?.install(|| {
             x.par_chunks(env_in.max(1))
@@ -171,13 +177,22 @@ pub fn rolling(prog: &Program, x: &[f64], d: Dims, window: usize, sem: Semantics
         let xe = &x[e * env_in..(e + 1) * env_in];
         ROLLING_SCRATCH.with(|cell| {
             let scratch = &mut *cell.borrow_mut();
-            for (t, row) in xe.chunks_exact(d.preds).enumerate().take(t0 + oblock.len() / nf).skip(s0) {
+            for (t, row) in xe
+                .chunks_exact(d.preds)
+                .enumerate()
+                .take(t0 + oblock.len() / nf)
+                .skip(s0)
+            {
                 let env = EnvRings {
                     rings: &mut rings,
                     final_next: &mut final_next,
                     count: &mut count,
                 };
-                let orow = if t >= t0 { &mut oblock[(t - t0) * nf..(t - t0 + 1) * nf] } else { &mut sink[..] };
+                let orow = if t >= t0 {
+                    &mut oblock[(t - t0) * nf..(t - t0 + 1) * nf]
+                } else {
+                    &mut sink[..]
+                };
                 incremental::push(prog, &plan, sem, env, row, orow, scratch);
             }
         });
@@ -191,7 +206,11 @@ pub fn rolling(prog: &Program, x: &[f64], d: Dims, window: usize, sem: Semantics
         crate::pool::pool()?.install(|| {
             out.par_chunks_mut(d.time * nf)
                 .enumerate()
-                .flat_map(|(e, oe)| oe.par_chunks_mut(block * nf).enumerate().map(move |(blk, ob)| (e, blk, ob)))
+                .flat_map(|(e, oe)| {
+                    oe.par_chunks_mut(block * nf)
+                        .enumerate()
+                        .map(move |(blk, ob)| (e, blk, ob))
+                })
                 .for_each(job);
         });
     }

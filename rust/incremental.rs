@@ -142,8 +142,20 @@ impl Plan {
 
 /// Appends the sample `row` (`[P]`) to one environment and writes the rolling robustness of
 /// every formula into `out` (`[F]`).
-pub fn push(prog: &Program, plan: &Plan, sem: Semantics, env: EnvRings<'_>, row: &[f64], out: &mut [f64], scratch: &mut PushScratch) {
-    let EnvRings { rings, final_next, count } = env;
+pub fn push(
+    prog: &Program,
+    plan: &Plan,
+    sem: Semantics,
+    env: EnvRings<'_>,
+    row: &[f64],
+    out: &mut [f64],
+    scratch: &mut PushScratch,
+) {
+    let EnvRings {
+        rings,
+        final_next,
+        count,
+    } = env;
     let t = *count;
     for (p, &v) in row.iter().enumerate() {
         if plan.cap[p] > 0 {
@@ -168,7 +180,9 @@ pub fn push(prog: &Program, plan: &Plan, sem: Semantics, env: EnvRings<'_>, row:
         {
             let rings = &*rings;
             let known = |c: usize| s.saturating_add(plan.hi[c]).min(t) - start + 1;
-            prog.apply(i, sem, (hard, soft), &mut values[..n], |c| plan.slice(rings, slot(c), start, known(c)));
+            prog.apply(i, sem, (hard, soft), &mut values[..n], |c| {
+                plan.slice(rings, slot(c), start, known(c))
+            });
         }
         plan.write(rings, plan.preds + i, start, &values[..n]);
         if let Some(last_final) = t.checked_sub(plan.span[i]) {

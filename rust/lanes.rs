@@ -80,7 +80,12 @@ enum Op {
     And(Vec<usize>),
     Or(Vec<usize>),
     Implies(usize, usize),
-    Temporal { max: bool, a: usize, b: usize, child: usize },
+    Temporal {
+        max: bool,
+        a: usize,
+        b: usize,
+        child: usize,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -295,7 +300,12 @@ impl Lanes {
     /// Appends one sample per env (`margins` `[B, P]`, already validated) and writes the rolling
     /// robustness `[B, F]` into `out`. On error nothing is changed.
     pub fn push(&mut self, margins: &[f64], out: &mut [f64]) -> crate::error::Result<()> {
-        let Lanes { layout, data, start, clock } = self;
+        let Lanes {
+            layout,
+            data,
+            start,
+            clock,
+        } = self;
         let t = *clock;
         let (w, np, nf) = (layout.width, layout.preds, layout.roots.len());
         if nf == 0 || layout.tile_len == 0 {
@@ -340,7 +350,16 @@ impl Lanes {
 /// [`Layout::push_tile`], compiled for AVX2 where the CPU has it (four lanes per instruction
 /// instead of two; the lane loops are the same code).
 #[allow(clippy::too_many_arguments)]
-fn push_tile(layout: &Layout, tile: &mut [f64], t: usize, rows: &[f64], starts: &[usize], out: &mut [f64], arena: &mut [f64], scan: &mut [f64]) {
+fn push_tile(
+    layout: &Layout,
+    tile: &mut [f64],
+    t: usize,
+    rows: &[f64],
+    starts: &[usize],
+    out: &mut [f64],
+    arena: &mut [f64],
+    scan: &mut [f64],
+) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of the call.
@@ -353,7 +372,16 @@ fn push_tile(layout: &Layout, tile: &mut [f64], t: usize, rows: &[f64], starts: 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
-fn push_tile_avx2(layout: &Layout, tile: &mut [f64], t: usize, rows: &[f64], starts: &[usize], out: &mut [f64], arena: &mut [f64], scan: &mut [f64]) {
+fn push_tile_avx2(
+    layout: &Layout,
+    tile: &mut [f64],
+    t: usize,
+    rows: &[f64],
+    starts: &[usize],
+    out: &mut [f64],
+    arena: &mut [f64],
+    scan: &mut [f64],
+) {
     layout.push_tile(tile, t, rows, starts, out, arena, scan);
 }
 
@@ -414,7 +442,16 @@ impl Layout {
     /// One push for the envs of one tile: `rows` `[n, P]`, `starts` `[n]`, `out` `[n, F]`.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn push_tile(&self, tile: &mut [f64], t: usize, rows: &[f64], starts: &[usize], out: &mut [f64], arena: &mut [f64], scan: &mut [f64]) {
+    fn push_tile(
+        &self,
+        tile: &mut [f64],
+        t: usize,
+        rows: &[f64],
+        starts: &[usize],
+        out: &mut [f64],
+        arena: &mut [f64],
+        scan: &mut [f64],
+    ) {
         let (w, np, h) = (self.width, self.preds, self.window);
         for node in &self.nodes {
             let Some(lo) = node.lo else { continue };
@@ -480,7 +517,11 @@ impl Layout {
                 }
                 Op::Implies(l, r) => {
                     for u in from..=t {
-                        for ((o, &x), &y) in own[dst(u)..dst(u) + w].iter_mut().zip(rd.lane(*l, u)).zip(rd.lane(*r, u)) {
+                        for ((o, &x), &y) in own[dst(u)..dst(u) + w]
+                            .iter_mut()
+                            .zip(rd.lane(*l, u))
+                            .zip(rd.lane(*r, u))
+                        {
                             *o = (-x).max(y);
                         }
                     }
@@ -553,7 +594,10 @@ impl Layout {
                 };
                 let x = rd.tile[acc.at(s, w) + k];
                 let lo = node.lo.unwrap_or(0);
-                let first = t.saturating_add(lo).saturating_sub(self.window).max(t.saturating_sub(node.span));
+                let first = t
+                    .saturating_add(lo)
+                    .saturating_sub(self.window)
+                    .max(t.saturating_sub(node.span));
                 let cs = self.nodes[child].span;
                 let prov = t.checked_sub(cs).map_or(0, |f| f + 1);
                 let v0 = prov.max(first.saturating_add(a));

@@ -25,7 +25,10 @@ thread_local! {
 }
 
 /// One environment's share of a push: its rings, final markers and count, input and output row.
-type PushItem<'a> = (((&'a mut [f64], (&'a mut [usize], &'a mut usize)), &'a [f64]), &'a mut [f64]);
+type PushItem<'a> = (
+    ((&'a mut [f64], (&'a mut [usize], &'a mut usize)), &'a [f64]),
+    &'a mut [f64],
+);
 
 /// Lane state is used while it is at most this many times the per-env rings (or this many
 /// samples, whichever is more): long horizons make every lane ring as long as the window.
@@ -77,14 +80,22 @@ impl RollingMonitor {
             (Some(l), None) => l <= LANE_FLOOR,
             (None, _) => false,
         };
-        let lanes = if sem == Semantics::Hard && lanes_fit { Lanes::new(&prog, envs, window) } else { None };
+        let lanes = if sem == Semantics::Hard && lanes_fit {
+            Lanes::new(&prog, envs, window)
+        } else {
+            None
+        };
         let engine = match lanes {
             Some(l) => Engine::Lanes(l),
             None => {
                 let what = "num_envs × (predicates + nodes) × (window + 1)";
                 let rings = alloc(per_env, 0.0, what)?;
                 let final_next = alloc(plan.num_instrs().checked_mul(envs), 0usize, what)?;
-                Engine::PerEnv(PerEnv { plan, rings, final_next })
+                Engine::PerEnv(PerEnv {
+                    plan,
+                    rings,
+                    final_next,
+                })
             }
         };
         Ok(RollingMonitor {
@@ -139,17 +150,30 @@ impl RollingMonitor {
         let mut out = vec![0.0; self.envs * nf];
         match &mut self.engine {
             Engine::Lanes(lanes) => lanes.push(margins, &mut out)?,
-            Engine::PerEnv(per_env) => Self::push_per_env(&self.prog, per_env, self.sem, &mut self.count, margins, &mut out)?,
+            Engine::PerEnv(per_env) => {
+                Self::push_per_env(&self.prog, per_env, self.sem, &mut self.count, margins, &mut out)?
+            }
         }
         self.count.iter_mut().for_each(|c| *c += 1);
         Ok(out)
     }
 
-    fn push_per_env(prog: &Program, per_env: &mut PerEnv, sem: Semantics, count: &mut [usize], margins: &[f64], out: &mut [f64]) -> Result<()> {
+    fn push_per_env(
+        prog: &Program,
+        per_env: &mut PerEnv,
+        sem: Semantics,
+        count: &mut [usize],
+        margins: &[f64],
+        out: &mut [f64],
+    ) -> Result<()> {
         let np = prog.columns().len();
         let nf = prog.num_outputs();
         let envs = count.len();
-        let PerEnv { plan, rings, final_next } = per_env;
+        let PerEnv {
+            plan,
+            rings,
+            final_next,
+        } = per_env;
         if plan.num_instrs() == 0 {
             return Ok(());
         }
@@ -158,7 +182,11 @@ impl RollingMonitor {
         let job = |(((rings, (final_next, count)), row), orow): PushItem<'_>| {
             SCRATCH.with(|cell| {
                 let mut t = *count;
-                let env = EnvRings { rings, final_next, count: &mut t };
+                let env = EnvRings {
+                    rings,
+                    final_next,
+                    count: &mut t,
+                };
                 incremental::push(prog, plan, sem, env, row, orow, &mut cell.borrow_mut());
             });
         };

@@ -31,10 +31,13 @@ impl Cond {
         Ok(match node {
             Node::Pred { name, args } => {
                 let text = Node::atom_text(name, args);
-                let col = columns.iter().position(|c| *c == text).ok_or_else(|| Error::UnknownPredicate {
-                    predicate: text.clone(),
-                    columns: columns.to_vec(),
-                })?;
+                let col = columns
+                    .iter()
+                    .position(|c| *c == text)
+                    .ok_or_else(|| Error::UnknownPredicate {
+                        predicate: text.clone(),
+                        columns: columns.to_vec(),
+                    })?;
                 Cond::Atom(col)
             }
             Node::Not(c) => Cond::Not(Box::new(Cond::new(c, columns)?)),
@@ -138,7 +141,10 @@ impl Backbone {
                     return Err(not_backbone("a terminal persistence stage must be G_[0,g]", body));
                 }
                 if !is_state(cond) {
-                    return Err(not_backbone("a persistence stage's operand must be a state condition", body));
+                    return Err(not_backbone(
+                        "a persistence stage's operand must be a state condition",
+                        body,
+                    ));
                 }
                 stages.push(Stage {
                     cond: compile(cond)?,
@@ -153,7 +159,10 @@ impl Backbone {
             };
             let (now, later): (Vec<&Node>, Vec<&Node>) = items.iter().partition(|n| is_state(n));
             let [next] = later.as_slice() else {
-                return Err(not_backbone("a stage needs exactly one F_[a,b](next stage) operand", body));
+                return Err(not_backbone(
+                    "a stage needs exactly one F_[a,b](next stage) operand",
+                    body,
+                ));
             };
             let Node::Temporal {
                 op: TemporalOp::Eventually,
@@ -325,7 +334,13 @@ impl PrefixMonitor {
         if num_envs == 0 {
             return Err(Error::invalid("num_envs", ">= 1", num_envs));
         }
-        let too_big = || Error::invalid("num_envs", "small enough to allocate with these stage windows", num_envs);
+        let too_big = || {
+            Error::invalid(
+                "num_envs",
+                "small enough to allocate with these stage windows",
+                num_envs,
+            )
+        };
         let layout = BlockLayout::new(&backbone).ok_or_else(too_big)?;
         let len = num_envs
             .div_ceil(PARALLEL_ENVS)
@@ -378,7 +393,11 @@ impl PrefixMonitor {
         let np = self.backbone.columns.len();
         let b = self.envs;
         if margins.len() != b * np {
-            return Err(Error::shape("margins", &[margins.len()], format!("[{b}, {np}] (num_envs, predicates)")));
+            return Err(Error::shape(
+                "margins",
+                &[margins.len()],
+                format!("[{b}, {np}] (num_envs, predicates)"),
+            ));
         }
         if let Some(i) = margins.iter().position(|v| v.is_nan()) {
             return Err(Error::NanMargin {

@@ -52,7 +52,12 @@ pub(crate) enum Instr {
     And(Vec<usize>),
     Or(Vec<usize>),
     Implies(usize, usize),
-    Temporal { op: TemporalOp, a: usize, b: usize, child: usize },
+    Temporal {
+        op: TemporalOp,
+        a: usize,
+        b: usize,
+        child: usize,
+    },
 }
 
 /// A compiled bank: instructions in post-order and one root per formula.
@@ -168,7 +173,14 @@ impl Program {
 
     /// Evaluates every formula at positions `0..root_need` of the block `cols` (treated as a
     /// whole trace: windows are clipped at its end) and calls `emit(formula, values)`.
-    pub fn eval(&self, cols: &Columns<'_>, root_need: usize, sem: Semantics, ws: &mut Workspace, mut emit: impl FnMut(usize, &[f64])) {
+    pub fn eval(
+        &self,
+        cols: &Columns<'_>,
+        root_need: usize,
+        sem: Semantics,
+        ws: &mut Workspace,
+        mut emit: impl FnMut(usize, &[f64]),
+    ) {
         let len = cols.len;
         let root_need = root_need.min(len);
         let n = self.instrs.len();
@@ -248,7 +260,11 @@ impl Program {
             }
             (Instr::And(cs) | Instr::Or(cs), Semantics::Smooth { beta_bool, .. }) => {
                 // AND is -smax_sp(-operands): one sign flip on the way in and out.
-                let sign = if matches!(self.instrs[i], Instr::And(_)) { -1.0 } else { 1.0 };
+                let sign = if matches!(self.instrs[i], Instr::And(_)) {
+                    -1.0
+                } else {
+                    1.0
+                };
                 if let [l, r] = cs.as_slice() {
                     for ((o, &p), &q) in out.iter_mut().zip(operand(*l)).zip(operand(*r)) {
                         *o = sign * smax2(sign * p, sign * q, beta_bool);
@@ -256,9 +272,9 @@ impl Program {
                 } else {
                     let xs: Vec<&[f64]> = cs.iter().map(|&c| operand(c)).collect();
                     for (u, o) in out.iter_mut().enumerate() {
-                        let s = xs
-                            .iter()
-                            .fold(SoftMax::EMPTY, |acc, x| acc.merge(SoftMax::single(sign * x[u]), beta_bool));
+                        let s = xs.iter().fold(SoftMax::EMPTY, |acc, x| {
+                            acc.merge(SoftMax::single(sign * x[u]), beta_bool)
+                        });
                         *o = sign * s.value();
                     }
                 }

@@ -66,7 +66,9 @@ impl Floats<'_> {
 
 fn floats<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Floats<'py>> {
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
-        let r = a.try_readonly().map_err(|e| PyValueError::new_err(format!("{what}: {e}")))?;
+        let r = a
+            .try_readonly()
+            .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))?;
         let shape = r.shape().to_vec();
         if r.is_c_contiguous() && r.as_slice().is_ok() {
             return Ok(Floats {
@@ -83,7 +85,9 @@ fn floats<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<Floats<'py>> {
         });
     }
     if let Ok(a) = obj.cast::<PyArrayDyn<f32>>() {
-        let r = a.try_readonly().map_err(|e| PyValueError::new_err(format!("{what}: {e}")))?;
+        let r = a
+            .try_readonly()
+            .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))?;
         return Ok(Floats {
             borrowed: None,
             owned: r.as_array().iter().map(|&v| f64::from(v)).collect(),
@@ -116,7 +120,11 @@ fn params_map(params: Option<&Bound<'_, PyDict>>) -> PyResult<BTreeMap<String, u
                 return Err(not_an_integer());
             }
             // Python and numpy integers alike, through `__index__`.
-            let int = d.py().import("operator")?.call_method1("index", (&v,)).map_err(|_| not_an_integer())?;
+            let int = d
+                .py()
+                .import("operator")?
+                .call_method1("index", (&v,))
+                .map_err(|_| not_an_integer())?;
             // Bounds are the same non-negative 64-bit integers a formula's text may spell out.
             let value: u64 = int.extract().map_err(|_| {
                 let message = if int.lt(0).unwrap_or(false) {
@@ -126,7 +134,10 @@ fn params_map(params: Option<&Bound<'_, PyDict>>) -> PyResult<BTreeMap<String, u
                     }
                     .to_string()
                 } else {
-                    format!("parameter {name:?} = {v} is out of range: bounds are at most {}", u64::MAX)
+                    format!(
+                        "parameter {name:?} = {v} is out of range: bounds are at most {}",
+                        u64::MAX
+                    )
                 };
                 PyValueError::new_err(message)
             })?;
@@ -145,7 +156,9 @@ fn semantics(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Semantics> {
         if s == "hard" {
             return Ok(Semantics::Hard);
         }
-        return Err(PyValueError::new_err(format!("semantics must be {SEMANTICS_EXPECTED}, got {s:?}")));
+        return Err(PyValueError::new_err(format!(
+            "semantics must be {SEMANTICS_EXPECTED}, got {s:?}"
+        )));
     }
     let hard = obj.py().import("video2stl.semantics")?.getattr("Hard")?;
     if obj.is(&hard) || obj.is_instance(&hard)? {
@@ -167,15 +180,23 @@ fn mask_vec(mask: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Vec<bool>>> {
         return Ok(None);
     }
     if let Ok(a) = m.cast::<PyArrayDyn<bool>>() {
-        let r = a.try_readonly().map_err(|e| PyValueError::new_err(format!("mask: {e}")))?;
+        let r = a
+            .try_readonly()
+            .map_err(|e| PyValueError::new_err(format!("mask: {e}")))?;
         if r.ndim() != 1 {
-            return Err(PyValueError::new_err(format!("mask has shape {:?}, expected [num_envs]", r.shape())));
+            return Err(PyValueError::new_err(format!(
+                "mask has shape {:?}, expected [num_envs]",
+                r.shape()
+            )));
         }
         return Ok(Some(r.as_array().iter().copied().collect()));
     }
-    m.extract::<Vec<bool>>()
-        .map(Some)
-        .map_err(|_| PyTypeError::new_err(format!("mask must be a bool array of shape [num_envs] or None, got {}", m.get_type())))
+    m.extract::<Vec<bool>>().map(Some).map_err(|_| {
+        PyTypeError::new_err(format!(
+            "mask must be a bool array of shape [num_envs] or None, got {}",
+            m.get_type()
+        ))
+    })
 }
 
 fn canonical_column(py: Python<'_>, name: &str) -> PyResult<String> {
@@ -204,7 +225,12 @@ fn columns_for(py: Python<'_>, formulas: &[Formula], predicates: Option<Vec<Stri
     }
 }
 
-fn formula_arg(py: Python<'_>, obj: &Bound<'_, PyAny>, params: &BTreeMap<String, u64>, index: usize) -> PyResult<Formula> {
+fn formula_arg(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    params: &BTreeMap<String, u64>,
+    index: usize,
+) -> PyResult<Formula> {
     if let Ok(f) = obj.cast::<PyFormula>() {
         return f.get().inner.bind(params).py_err(py);
     }
@@ -247,7 +273,11 @@ fn tree_obj<'py>(py: Python<'py>, n: &Node) -> PyResult<Bound<'py, PyAny>> {
             let kids = cs.iter().map(|c| tree_obj(py, c)).collect::<PyResult<Vec<_>>>()?;
             vec![tag.into_pyobject(py)?.into_any(), PyTuple::new(py, kids)?.into_any()]
         }
-        Node::Implies(l, r) => vec!["implies".into_pyobject(py)?.into_any(), tree_obj(py, l)?, tree_obj(py, r)?],
+        Node::Implies(l, r) => vec![
+            "implies".into_pyobject(py)?.into_any(),
+            tree_obj(py, l)?,
+            tree_obj(py, r)?,
+        ],
         Node::Temporal { op, lo, hi, child } => {
             let tag = match op {
                 TemporalOp::Eventually => "F",
@@ -340,8 +370,22 @@ struct PyBank {
 
 fn signal_dims(shape: &[usize]) -> PyResult<(Dims, bool)> {
     match *shape {
-        [t, p] => Ok((Dims { envs: 1, time: t, preds: p }, false)),
-        [b, t, p] => Ok((Dims { envs: b, time: t, preds: p }, true)),
+        [t, p] => Ok((
+            Dims {
+                envs: 1,
+                time: t,
+                preds: p,
+            },
+            false,
+        )),
+        [b, t, p] => Ok((
+            Dims {
+                envs: b,
+                time: t,
+                preds: p,
+            },
+            true,
+        )),
         _ => Err(PyValueError::new_err(format!(
             "margins has shape {shape:?}, expected [T, P] or [B, T, P]"
         ))),
@@ -349,13 +393,7 @@ fn signal_dims(shape: &[usize]) -> PyResult<(Dims, bool)> {
 }
 
 impl PyBank {
-    fn run(
-        &self,
-        py: Python<'_>,
-        x: &Bound<'_, PyAny>,
-        sem: Semantics,
-        window: Option<usize>,
-    ) -> PyResult<Py<PyAny>> {
+    fn run(&self, py: Python<'_>, x: &Bound<'_, PyAny>, sem: Semantics, window: Option<usize>) -> PyResult<Py<PyAny>> {
         let xs = floats(x, "margins")?;
         let (d, batched) = signal_dims(&xs.shape)?;
         let prog = &self.program;
@@ -422,12 +460,21 @@ impl PyBank {
     }
 
     fn __repr__(&self) -> String {
-        format!("Bank({} formulas over {:?})", self.formulas.len(), self.program.columns())
+        format!(
+            "Bank({} formulas over {:?})",
+            self.formulas.len(),
+            self.program.columns()
+        )
     }
 
     /// Full robustness signal: `[T, P]` → `[T, F]`, `[B, T, P]` → `[B, T, F]`.
     #[pyo3(signature = (x, semantics=None))]
-    fn robustness(&self, py: Python<'_>, x: &Bound<'_, PyAny>, semantics: Option<&Bound<'_, PyAny>>) -> PyResult<Py<PyAny>> {
+    fn robustness(
+        &self,
+        py: Python<'_>,
+        x: &Bound<'_, PyAny>,
+        semantics: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Py<PyAny>> {
         let sem = crate::python::semantics(semantics)?;
         self.run(py, x, sem, None)
     }
@@ -467,8 +514,15 @@ struct PyRollingMonitor {
 impl PyRollingMonitor {
     #[new]
     #[pyo3(signature = (bank, num_envs, window, semantics=None))]
-    fn new(py: Python<'_>, bank: &Bound<'_, PyBank>, num_envs: i64, window: i64, semantics: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
-        let envs = usize::try_from(num_envs).map_err(|_| PyValueError::new_err(format!("num_envs must be >= 1, got {num_envs}")))?;
+    fn new(
+        py: Python<'_>,
+        bank: &Bound<'_, PyBank>,
+        num_envs: i64,
+        window: i64,
+        semantics: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let envs = usize::try_from(num_envs)
+            .map_err(|_| PyValueError::new_err(format!("num_envs must be >= 1, got {num_envs}")))?;
         let sem = crate::python::semantics(semantics)?;
         let inner = RollingMonitor::new(bank.get().program.clone(), envs, window_arg(window)?, sem).py_err(py)?;
         Ok(PyRollingMonitor { inner })
@@ -541,7 +595,8 @@ impl PyPrefixMonitor {
         params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let f = formula_arg(py, formula, &params_map(params)?, 0)?;
-        let envs = usize::try_from(num_envs).map_err(|_| PyValueError::new_err(format!("num_envs must be >= 1, got {num_envs}")))?;
+        let envs = usize::try_from(num_envs)
+            .map_err(|_| PyValueError::new_err(format!("num_envs must be >= 1, got {num_envs}")))?;
         let cols = columns_for(py, std::slice::from_ref(&f), predicates)?;
         let backbone = Backbone::from_formula(&f, &cols).py_err(py)?;
         Ok(PyPrefixMonitor {
@@ -612,7 +667,9 @@ fn reduce(
     f: fn(&[f64], f64) -> f64,
 ) -> PyResult<Py<PyAny>> {
     if !(beta.is_finite() && beta > 0.0) {
-        return Err(PyValueError::new_err(format!("beta must be a finite number > 0, got {beta}")));
+        return Err(PyValueError::new_err(format!(
+            "beta must be a finite number > 0, got {beta}"
+        )));
     }
     let zs = match floats(z, "z") {
         Ok(zs) => zs,
@@ -631,13 +688,16 @@ fn reduce(
     }
     let ax = if axis < 0 { axis + nd } else { axis };
     if !(0..nd).contains(&ax) {
-        return Err(PyValueError::new_err(format!("axis {axis} is out of bounds for an array of {nd} dimensions")));
+        return Err(PyValueError::new_err(format!(
+            "axis {axis} is out of bounds for an array of {nd} dimensions"
+        )));
     }
     let data = zs.slice();
     if let Some(i) = data.iter().position(|v| v.is_nan()) {
         return Err(PyValueError::new_err(format!("z contains NaN at flat index {i}")));
     }
-    let view = numpy::ndarray::ArrayViewD::from_shape(IxDyn(&zs.shape), data).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let view = numpy::ndarray::ArrayViewD::from_shape(IxDyn(&zs.shape), data)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     let out = py.detach(|| view.map_axis(Axis(ax as usize), |lane| f(&lane.to_vec(), beta)));
     Ok(out.into_pyarray(py).into_any().unbind())
 }

@@ -43,7 +43,11 @@ impl Weighted {
     /// The union of two disjoint sets.
     #[inline]
     pub fn merge(self, other: Weighted, beta: f64) -> Weighted {
-        let (big, small) = if self.m >= other.m { (self, other) } else { (other, self) };
+        let (big, small) = if self.m >= other.m {
+            (self, other)
+        } else {
+            (other, self)
+        };
         if small.s == 0.0 || big.m == f64::INFINITY {
             return big;
         }
@@ -193,12 +197,26 @@ mod tests {
 
     #[test]
     fn pair_matches_fold() {
-        let vals = [0.0, 1.0, -1.0, 0.3, -0.2, 1e6, -1e6, 1e-320, f64::INFINITY, f64::NEG_INFINITY];
+        let vals = [
+            0.0,
+            1.0,
+            -1.0,
+            0.3,
+            -0.2,
+            1e6,
+            -1e6,
+            1e-320,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
         for &a in &vals {
             for &b in &vals {
                 for beta in [0.5, 10.0, 100.0] {
                     let (x, y) = (smax2(a, b, beta), smax_sp(&[a, b], beta));
-                    assert!(x == y || (x - y).abs() <= 1e-12 * (1.0 + y.abs()), "{a} {b} {beta}: {x} vs {y}");
+                    assert!(
+                        x == y || (x - y).abs() <= 1e-12 * (1.0 + y.abs()),
+                        "{a} {b} {beta}: {x} vs {y}"
+                    );
                 }
             }
         }

@@ -11,7 +11,6 @@ use rayon::prelude::*;
 
 use crate::smooth::SoftMax;
 
-
 /// An associative reduction with an identity element.
 pub trait Reduction: Sync {
     /// The running state.
@@ -157,7 +156,13 @@ impl<S> Scratch<S> {
 }
 
 /// Runs `job` over the zipped chunks, on the pool when `par` is set.
-fn for_blocks<A: Send, B: Send>(par: bool, a: &mut [A], b: &mut [B], w: usize, job: impl Fn(usize, &mut [A], &mut [B]) + Sync) {
+fn for_blocks<A: Send, B: Send>(
+    par: bool,
+    a: &mut [A],
+    b: &mut [B],
+    w: usize,
+    job: impl Fn(usize, &mut [A], &mut [B]) + Sync,
+) {
     if par {
         a.par_chunks_mut(w)
             .zip(b.par_chunks_mut(w))
@@ -339,7 +344,10 @@ pub fn sliding_soft(beta: f64, negate: bool, c: &[f64], a: usize, b: usize, out:
     sliding(&Max, y, 0, w - 1, top, hard);
     let y = &*y;
     refs.clear();
-    refs.extend(y.chunks(w).map(|block| block.iter().copied().fold(f64::NEG_INFINITY, f64::max)));
+    refs.extend(
+        y.chunks(w)
+            .map(|block| block.iter().copied().fold(f64::NEG_INFINITY, f64::max)),
+    );
     let refs = &*refs;
     weights.resize(m, [0.0; 4]);
     prefix.resize(m, [0.0; 4]);
@@ -374,9 +382,23 @@ pub fn sliding_soft(beta: f64, negate: bool, c: &[f64], a: usize, b: usize, out:
     for_outputs(par, out, w, |k, ob| {
         let (r0, r1) = (refs[k], refs.get(k + 1).copied().unwrap_or(f64::NEG_INFINITY));
         let (s0, s1) = if r0 >= r1 {
-            (1.0, if r1 == f64::NEG_INFINITY { 0.0 } else { (beta * (r1 - r0)).exp() })
+            (
+                1.0,
+                if r1 == f64::NEG_INFINITY {
+                    0.0
+                } else {
+                    (beta * (r1 - r0)).exp()
+                },
+            )
         } else {
-            (if r0 == f64::NEG_INFINITY { 0.0 } else { (beta * (r0 - r1)).exp() }, 1.0)
+            (
+                if r0 == f64::NEG_INFINITY {
+                    0.0
+                } else {
+                    (beta * (r0 - r1)).exp()
+                },
+                1.0,
+            )
         };
         for (i, o) in ob.iter_mut().enumerate() {
             let u = k * w + i;
@@ -421,7 +443,6 @@ pub fn sliding_soft(beta: f64, negate: bool, c: &[f64], a: usize, b: usize, out:
         }
     });
 }
-
 
 #[cfg(test)]
 mod tests {

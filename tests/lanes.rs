@@ -56,7 +56,12 @@ fn sample(rng: &mut ChaCha8Rng) -> f64 {
 
 /// Env counts around the lane width and the parallel threshold.
 fn envs_strategy() -> impl Strategy<Value = usize> {
-    prop_oneof![1usize..4, TILE - 1..TILE + 3, PARALLEL_ENVS - 1..PARALLEL_ENVS + 70, PREFIX_BLOCK - 1..PREFIX_BLOCK + 3]
+    prop_oneof![
+        1usize..4,
+        TILE - 1..TILE + 3,
+        PARALLEL_ENVS - 1..PARALLEL_ENVS + 70,
+        PREFIX_BLOCK - 1..PREFIX_BLOCK + 3
+    ]
 }
 
 fn columns() -> Vec<String> {

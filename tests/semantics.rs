@@ -19,7 +19,10 @@ fn naive(node: &Node, x: &[Vec<f64>], cols: &[String], t: usize, sem: Semantics)
                     vals.iter().copied().fold(f64::INFINITY, f64::min)
                 }
             }
-            Semantics::Smooth { beta_bool, beta_temporal } => {
+            Semantics::Smooth {
+                beta_bool,
+                beta_temporal,
+            } => {
                 let beta = if temporal { beta_temporal } else { beta_bool };
                 if is_max {
                     smax_sp(&vals, beta)
@@ -41,7 +44,10 @@ fn naive(node: &Node, x: &[Vec<f64>], cols: &[String], t: usize, sem: Semantics)
         Node::Temporal { op, lo, hi, child } => {
             let (a, b) = (lo.value().unwrap() as usize, hi.value().unwrap() as usize);
             let end = (t + b).min(x.len() - 1);
-            let vals: Vec<f64> = (t + a..=end).filter(|&u| u < x.len()).map(|u| naive(child, x, cols, u, sem)).collect();
+            let vals: Vec<f64> = (t + a..=end)
+                .filter(|&u| u < x.len())
+                .map(|u| naive(child, x, cols, u, sem))
+                .collect();
             red(vals, *op == TemporalOp::Eventually, true)
         }
     }
@@ -187,7 +193,17 @@ fn finite_trace_edges() {
     let f = |s: &str| Formula::parse(s, &BTreeMap::new()).unwrap();
     let prog = Program::compile(&[f("F_[2,3](a)"), f("G_[2,3](a)"), f("G_[0,100](a)")], &cols).unwrap();
     let x = [1.0, -2.0, 3.0, -4.0];
-    let out = robustness(&prog, &x, Dims { envs: 1, time: 4, preds: 1 }, Semantics::Hard).unwrap();
+    let out = robustness(
+        &prog,
+        &x,
+        Dims {
+            envs: 1,
+            time: 4,
+            preds: 1,
+        },
+        Semantics::Hard,
+    )
+    .unwrap();
     let row = |t: usize| &out[t * 3..t * 3 + 3];
     assert_eq!(row(0), &[3.0, -4.0, -4.0]);
     assert_eq!(row(1), &[-4.0, -4.0, -4.0]);
@@ -202,9 +218,29 @@ fn large_margins_stay_finite_with_sharp_beta() {
     let prog = Program::compile(&[f], &cols).unwrap();
     let x: Vec<f64> = (0..40).map(|i| if i % 3 == 0 { 1e6 } else { -1e6 }).collect();
     let sem = Semantics::smooth(100.0, 100.0).unwrap();
-    let out = robustness(&prog, &x, Dims { envs: 1, time: 20, preds: 2 }, sem).unwrap();
+    let out = robustness(
+        &prog,
+        &x,
+        Dims {
+            envs: 1,
+            time: 20,
+            preds: 2,
+        },
+        sem,
+    )
+    .unwrap();
     assert!(out.iter().all(|v| !v.is_nan()));
-    let hard = robustness(&prog, &x, Dims { envs: 1, time: 20, preds: 2 }, Semantics::Hard).unwrap();
+    let hard = robustness(
+        &prog,
+        &x,
+        Dims {
+            envs: 1,
+            time: 20,
+            preds: 2,
+        },
+        Semantics::Hard,
+    )
+    .unwrap();
     for (s, h) in out.iter().zip(&hard) {
         assert_eq!(*s >= 0.0, *h >= 0.0);
     }
@@ -216,6 +252,16 @@ fn nan_is_refused_with_its_position() {
     let prog = Program::compile(&[Formula::parse("a AND b", &BTreeMap::new()).unwrap()], &cols).unwrap();
     let mut x = vec![0.0; 2 * 3 * 2];
     x[2 * 3 + 2 * 2 + 1] = f64::NAN;
-    let e = robustness(&prog, &x, Dims { envs: 2, time: 3, preds: 2 }, Semantics::Hard).unwrap_err();
+    let e = robustness(
+        &prog,
+        &x,
+        Dims {
+            envs: 2,
+            time: 3,
+            preds: 2,
+        },
+        Semantics::Hard,
+    )
+    .unwrap_err();
     assert_eq!(e.to_string(), "NaN margin at env 1, time 2, predicate \"b\"");
 }
