@@ -343,7 +343,7 @@ def test_reward_modes_combine_native_and_stl(
             _, reward, _, _, info = env.step(actions)
             runs[mode].append((reward, info["stl"]["reward"]))
     for (native, stl), (only_stl, stl_again), (both, _) in zip(
-        runs["native"], runs["stl"], runs["stl+native"]
+        runs["native"], runs["stl"], runs["stl+native"], strict=False
     ):
         assert native.dtype == torch.float32 and native.shape == (4,)
         torch.testing.assert_close(stl, stl_again)

@@ -123,7 +123,7 @@ def stackcube_signals(base: Any, info: Info = None, grasp: bool = True) -> Signa
 def box_rest_height(quat: FloatArray, half_sizes: tuple[float, float, float]) -> FloatArray:
     """Height of a box's centre above the plane it touches with its lowest point: ``sum_i h_i
     |z-component of body axis i|`` for unit quaternions ``[n, 4]`` (w, x, y, z)."""
-    heights = [h * np.abs(up_component(quat, axis)) for h, axis in zip(half_sizes, AXES)]
+    heights = [h * np.abs(up_component(quat, axis)) for h, axis in zip(half_sizes, AXES, strict=True)]
     return np.asarray(sum(heights), dtype=np.float64)
 
 

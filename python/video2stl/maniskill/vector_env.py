@@ -366,7 +366,7 @@ class CpuVectorEnv:
         if array.shape != expected:
             raise ValueError(f"actions must have shape {expected}, got {tuple(array.shape)}")
         blocks = _split(self.num_envs, self.num_workers)
-        for connection, block in zip(self._connections, blocks):
+        for connection, block in zip(self._connections, blocks, strict=True):
             connection.send(("step", array[block[0] : block[-1] + 1]))
         batches = self._gather()
 

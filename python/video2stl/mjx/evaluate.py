@@ -218,7 +218,7 @@ def write_plot(path: str | os.PathLike[str],
                          label=name)
     top = max(EVAL_VELOCITIES)
     axes[2].plot([0, top], [0, top], color="grey", linestyle="--", linewidth=1, label="command")
-    for axis, label in zip(axes, ("success (%)", "cost of transport", "mean v_x (m/s)")):
+    for axis, label in zip(axes, ("success (%)", "cost of transport", "mean v_x (m/s)"), strict=True):
         axis.set_xlabel("commanded v_x (m/s)")
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)

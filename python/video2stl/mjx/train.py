@@ -36,17 +36,16 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from brax.training.acme import running_statistics
+from brax.training.agents.ppo import networks as ppo_networks
+from brax.training.agents.ppo import train as ppo
 
 from video2stl.mjx import brax_compat
 from video2stl.mjx.joystick_env import FRAME_SIZE, JoystickEnv, domain_randomize
 from video2stl.mjx.ppo_settings import PPOSettings
 from video2stl.spec.atomic_io import write_json_atomic
 
-brax_compat.install()
-
-from brax.training.acme import running_statistics
-from brax.training.agents.ppo import networks as ppo_networks
-from brax.training.agents.ppo import train as ppo
+brax_compat.install()  # brax looks jax.device_put_replicated up at call time
 
 CHECKPOINT = "checkpoint.pkl"
 PROGRESS = "progress.json"

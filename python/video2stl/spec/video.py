@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-import av
 from PIL import Image
 
 
@@ -85,6 +84,8 @@ def _existing(path: str | os.PathLike[str]) -> Path:
 
 def probe(path: str | os.PathLike[str]) -> VideoInfo:
     """Frame count (by demuxing), frame rate and size of a video's first video stream."""
+    import av  # decoding only: the rest of the package imports without PyAV
+
     source = _existing(path)
     try:
         with av.open(str(source)) as container:
@@ -131,6 +132,8 @@ def _encode(image: Image.Image, sampling: FrameSampling) -> tuple[str, bytes]:
 
 def sample_frames(path: str | os.PathLike[str], sampling: FrameSampling) -> list[Frame]:
     """Decode the video once and return the sampled, downscaled, encoded frames in time order."""
+    import av
+
     source = _existing(path)
     info = probe(source)
     wanted = frame_indices(info, sampling)
