@@ -93,8 +93,10 @@ if [ ! -f "$WORK/GROUNDED" ]; then
     run "${V2S[@]}" ground "locomotion_$bank" "$WORK/experts.h5" --preset "$bank" \
       -o "$WORK/locomotion_$bank.json" || exit 1
     run "${V2S[@]}" filter "$WORK/locomotion_$bank.json" "$WORK/experts.h5" || exit 1
-    run "${V2S[@]}" report "$WORK/locomotion_$bank.json" "$WORK/experts.h5" \
-      -o "$WORK/report_$bank" || exit 1
+    if python3 -c "import matplotlib" 2>/dev/null; then
+      run "${V2S[@]}" report "$WORK/locomotion_$bank.json" "$WORK/experts.h5" \
+        -o "$WORK/report_$bank" || exit 1
+    else log "matplotlib is not installed here: report_$bank left for a machine that has it"; fi
   done
   touch "$WORK/GROUNDED"
 fi
@@ -112,9 +114,10 @@ done
 for method in heuristic $(for bank in $BANKS; do echo "locomotion_$bank"; done); do
   [ -f "$WORK/EVAL_$method" ] && continue
   if [ "$(left)" -lt 100 ]; then log "no time left to evaluate $method; run again"; exit 0; fi
+  video=(--video "$RESULTS/$method.mp4" --video-velocity 1.6)
+  python3 -c "import imageio" 2>/dev/null || { video=(); log "imageio is not installed here: no video"; }
   run "${V2S[@]}" brax eval --model "$MODEL" --checkpoint "$WORK/$method/checkpoint.pkl" \
-    --method "$method" --out "$RESULTS" --video "$RESULTS/$method.mp4" --video-velocity 1.6 \
-    "${EVAL_EXTRA[@]}" || exit 1
+    --method "$method" --out "$RESULTS" "${video[@]}" "${EVAL_EXTRA[@]}" || exit 1
   touch "$WORK/EVAL_$method"
 done
 log "all steps done"

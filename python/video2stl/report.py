@@ -23,16 +23,18 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from video2stl.datasets import Trajectory, TrajectorySet
 from video2stl.filtering import recorded_split, robustness_on
 from video2stl.grounding.artifact import GroundedBank
 from video2stl.grounding.files import atomic_write_bytes, atomic_write_text
 from video2stl.ranking import ranking_check
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 from video2stl.reward import EpisodeReward, evaluate_reward
 
 Progress = Callable[[str], None]
@@ -64,7 +66,16 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]
     return lines + [""]
 
 
+def _figure(width: float, height: float) -> Figure:
+    """A new figure; matplotlib is imported only where a report draws one."""
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width, height))
+
+
 def _save(figure: Figure, path: Path) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     FigureCanvasAgg(figure)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=100)
@@ -92,7 +103,7 @@ def _robustness_figure(grounded: GroundedBank, examples: Sequence[tuple[str, int
     records = grounded.grounded
     columns = 2
     rows = math.ceil(len(records) / columns)
-    figure = Figure(figsize=(11, 2.4 * rows))
+    figure = _figure(11, 2.4 * rows)
     signals = [(label, index, robustness_on(grounded, t)) for label, index, t in examples]
     for k, record in enumerate(records):
         axis = figure.add_subplot(rows, columns, k + 1)
@@ -114,7 +125,7 @@ def _robustness_figure(grounded: GroundedBank, examples: Sequence[tuple[str, int
 
 def _reward_figure(examples: Sequence[tuple[str, int, Trajectory]],
                    episodes: Sequence[EpisodeReward], path: Path) -> Path:
-    figure = Figure(figsize=(11, 3.2))
+    figure = _figure(11, 3.2)
     local_axis = figure.add_subplot(1, 2, 1)
     progress_axis = figure.add_subplot(1, 2, 2)
     colours = ("tab:green", "tab:red")
@@ -132,7 +143,7 @@ def _reward_figure(examples: Sequence[tuple[str, int, Trajectory]],
 
 def _stage_figure(data: TrajectorySet, episodes: Sequence[EpisodeReward], stages: int,
                   path: Path) -> Path:
-    figure = Figure(figsize=(8, 3.2))
+    figure = _figure(8, 3.2)
     axis = figure.add_subplot(1, 1, 1)
     offsets = np.linspace(-0.15, 0.15, max(len(episodes), 1))
     for trajectory, episode, offset in zip(data.trajectories, episodes, offsets, strict=True):

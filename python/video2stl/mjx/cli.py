@@ -16,6 +16,7 @@ Exit codes: 0 done; 2 bad input (missing file, bad option).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -160,7 +161,10 @@ def _eval(args: argparse.Namespace) -> int:
         loaded = json.loads(path.read_text())
         if isinstance(loaded, dict) and "results" in loaded and "method" in loaded:
             runs[str(loaded["method"])] = [VelocityResult(**r) for r in loaded["results"]]
-    write_plot(out / "comparison.png", runs)
+    if importlib.util.find_spec("matplotlib") is None:
+        print("matplotlib is not installed here: comparison.png not written")
+    else:
+        write_plot(out / "comparison.png", runs)
     if args.video:
         vx = min(recorded, key=lambda v: abs(v - args.video_velocity))
         frames = int(args.video_seconds / float(env.dt))
