@@ -142,6 +142,7 @@ impl Plan {
 
 /// Appends the sample `row` (`[P]`) to one environment and writes the rolling robustness of
 /// every formula into `out` (`[F]`).
+#[allow(clippy::needless_range_loop)] // `i` indexes the program, the plan and `final_next` alike
 pub fn push(
     prog: &Program,
     plan: &Plan,
