@@ -4,7 +4,7 @@ For every task's expert data (``results/maniskill/<task>/experts.h5``, and the e
 PushCube data) the embedded bank is grounded, filtered and turned into a reward first with the
 first rules, then with each choice of docs/GROUNDING.md "Choices" added in turn (:data:`STEPS`:
 ``Static`` on settled samples, ``On_support`` while resting, ``H_local`` = the largest span but
-the backbone's, scales ``Q0.10``), and the ROC AUC of held-out successes vs failures
+the backbone's, scales ``Q0.90``), and the ROC AUC of held-out successes vs failures
 (``video2stl.ranking``) is measured, as recorded and over a common horizon. Writes a Markdown
 table.
 
@@ -48,8 +48,10 @@ STEPS: tuple[tuple[str, dict[str, str], dict[str, object]], ...] = (
      {"horizon_rule": "smallest", "scale_quantile": 0.5}),
     ("+ H_local all but backbone", {"static_samples": "settled", "support_samples": "resting"},
      {"horizon_rule": "all_but_backbone", "scale_quantile": 0.5}),
-    ("+ scales Q0.10 (chosen)", {"static_samples": "settled", "support_samples": "resting"},
+    ("+ scales Q0.10", {"static_samples": "settled", "support_samples": "resting"},
      {"horizon_rule": "all_but_backbone", "scale_quantile": 0.1}),
+    ("+ scales Q0.90 (chosen)", {"static_samples": "settled", "support_samples": "resting"},
+     {"horizon_rule": "all_but_backbone", "scale_quantile": 0.9}),
 )
 """The first rules, then each choice of docs/GROUNDING.md "Choices" added in turn."""
 

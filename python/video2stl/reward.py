@@ -8,7 +8,7 @@
   (:data:`HORIZON_RULES`; docs/GROUNDING.md "Choices"), and to the largest for locomotion
   (every kept formula is local, as in the paper's locomotion rewards);
 * normalisation scales ``s_i = Q_alpha(|rho_sp_i(W_t)|)`` over every step of every ``D_ground``
-  trajectory (default ``alpha = 0.1``, :data:`DEFAULT_SCALE_QUANTILE`), or the locomotion
+  trajectory (default ``alpha = 0.9``, :data:`DEFAULT_SCALE_QUANTILE`), or the locomotion
   tables' ``s_i = 1``;
 * weights ``w_i`` (1 unless a preset or the caller gives others, e.g. Qwen's phi6 = 0.70);
 * the backbone (Sec. 4.6.2, manipulation only unless named): the kept candidate the kernel's
@@ -49,10 +49,12 @@ from video2stl.grounding.quantiles import (
     empirical_quantile,
 )
 
-DEFAULT_SCALE_QUANTILE = 0.1
-"""``alpha`` of the scales ``s_i = Q_alpha(|rho|)``: the paper's quantile (Sec. 4.4, eq. 4, and
-Sec. 4.6.1 leaves the scale's quantile unnamed); docs/GROUNDING.md "Choices" measures it against
-0.5 on the return ranking."""
+DEFAULT_SCALE_QUANTILE = 0.9
+"""``alpha`` of the scales ``s_i = Q_alpha(|rho|)`` (Sec. 4.6.1 leaves it unnamed). A high
+quantile keeps ``tanh(rho / s_i)`` out of saturation over the range of robustness the experts
+pass through, so a policy far from satisfying a formula still sees the reward change as it
+comes closer; with the filter's 0.10 (eq. 4) or the median, PushCube PPO saw a constant return
+and never learned (docs/GROUNDING.md "Choices", docs/RESULTS.md "ManiSkill PPO")."""
 
 
 def _backbone_stages(record: FormulaRecord, predicates: Sequence[str]) -> int | None:

@@ -10,7 +10,7 @@ import video2stl as v2s
 from video2stl.datasets import TrajectorySet
 from video2stl.filtering import filter_bank
 from video2stl.grounding import GroundedBank, GroundingError, MarginModel, ground_bank, preset
-from video2stl.reward import TwoTimescaleReward, build_reward, evaluate_reward
+from video2stl.reward import DEFAULT_SCALE_QUANTILE, TwoTimescaleReward, build_reward, evaluate_reward
 
 BANK = {
     "near": "F_[0,H_task](Near(effector,object))",
@@ -45,7 +45,7 @@ def test_reward_definition_follows_the_documented_rules(rewarded: GroundedBank) 
     # docs/GROUNDING.md "Choices": H_local is the largest kept span other than the backbone's.
     assert spec.local_horizon == max(s for c, s in kept.items() if c != "sequence")
     assert set(spec.local) == {c for c, span in kept.items() if span <= spec.local_horizon}
-    assert all(s.value > 0 and s.quantile == 0.1 for s in spec.scales.values())
+    assert all(s.value > 0 and s.quantile == DEFAULT_SCALE_QUANTILE for s in spec.scales.values())
 
 
 def test_smallest_span_horizon_rule_is_still_available(filtered: GroundedBank,
