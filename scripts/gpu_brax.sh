@@ -24,6 +24,11 @@
 # BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both),
 # MODEL (barkour; "quadruped" = the project's small model, for a CPU smoke run) and extra
 # arguments TRAIN_ARGS / EXPERT_ARGS / EVAL_ARGS (e.g. tiny sizes for that smoke run).
+# Install there (wheels from ../shared/tools/gpu-wheels.sh brax py h5; carry .gpu/brax .gpu/py .gpu/h5
+# .menagerie python/video2stl/_core.abi3.so; the py and brax groups both hold tensorboardX, so
+# leave one out):
+#   python3 -m pip install -q --no-deps --no-index --target /tmp/site .gpu/brax/*.whl \
+#     $(ls .gpu/py/*.whl | grep -v tensorboardx) .gpu/h5/*.whl; export PYTHONPATH=$PWD/python:/tmp/site
 set -uo pipefail
 
 OUT=${OUT:-out}
