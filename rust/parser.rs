@@ -225,7 +225,10 @@ impl Parser {
     /// One n-ary chain: its only item, or `make(items)` built at its first operator.
     fn chain(&self, items: Vec<Sub>, at: Option<Token>, make: fn(Vec<Node>) -> Node) -> Result<Sub> {
         match (items.len(), at) {
-            (1, _) | (_, None) => Ok(items.into_iter().next().expect("a chain has an item")),
+            (1, _) | (_, None) => items
+                .into_iter()
+                .next()
+                .ok_or_else(|| self.error(self.peek(), "expected an operand")),
             (_, Some(at)) => {
                 let depths: Vec<usize> = items.iter().map(|s| s.depth).collect();
                 self.node(&at, make(items.into_iter().map(|s| s.node).collect()), depths)
