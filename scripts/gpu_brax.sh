@@ -21,7 +21,8 @@
 # WORK (runs/gpu_brax), HEURISTIC_STEPS / STL_STEPS (env steps, default 60M each),
 # TRAIN_SECONDS (budget of one training step per call, default 240), CALL_SECONDS (stop
 # starting new steps after this many seconds of the call, default 550), STL_BACKEND (jax),
-# BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both),
+# BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both), EVAL
+# (0: stop after training and evaluate elsewhere, e.g. on a CPU that has imageio for the videos),
 # MODEL (barkour; "quadruped" = the project's small model, for a CPU smoke run) and extra
 # arguments TRAIN_ARGS / EXPERT_ARGS / EVAL_ARGS (e.g. tiny sizes for that smoke run).
 # Install there (wheels from ../shared/tools/gpu-wheels.sh brax py h5; carry .gpu/brax .gpu/py .gpu/h5
@@ -116,6 +117,7 @@ for bank in $BANKS; do
 done
 
 # 4. evaluation (paper protocol) with a short video each
+[ "${EVAL:-1}" = 1 ] || { log "training done; evaluation left for another machine (EVAL=0)"; exit 0; }
 for method in heuristic $(for bank in $BANKS; do echo "locomotion_$bank"; done); do
   [ -f "$WORK/EVAL_$method" ] && continue
   if [ "$(left)" -lt 100 ]; then log "no time left to evaluate $method; run again"; exit 0; fi

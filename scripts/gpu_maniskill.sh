@@ -50,6 +50,18 @@ left() { echo $((CALL_SECONDS - (SECONDS - START))); }
 
 python3 -c "import torch, mani_skill, video2stl._core; print('torch', torch.__version__, torch.cuda.is_available())" \
   2>&1 | tee -a "$LOG" || exit 2
+probe() {
+  python3 -c "import gymnasium as gym, mani_skill.envs
+from video2stl.maniskill.tasks import task_spec
+env = gym.make(task_spec('$TASK').env_id, obs_mode='state', sim_backend='physx_cpu')
+env.reset(seed=0); env.close(); print('sapien ok')" 2>&1 | tail -3 | tee -a "$LOG"
+  return "${PIPESTATUS[0]}"
+}
+if ! probe; then
+  log "SAPIEN failed with VK_DRIVER_FILES=${VK_DRIVER_FILES:-unset}; retrying with the default loader"
+  unset VK_DRIVER_FILES
+  probe || { log "SAPIEN cannot start here"; exit 2; }
+fi
 nvidia-smi --query-gpu=name --format=csv,noheader 2>&1 | tee -a "$LOG"
 echo "cores $(nproc)" | tee -a "$LOG"
 

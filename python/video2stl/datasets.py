@@ -5,7 +5,8 @@ trajectories of the target robot and validates the grounded bank on a disjoint h
 (paper Sec. 4.3, Algorithm 1 line 3: ``D+ = D_ground ∪ D_filter``, ``D_ground ∩ D_filter = ∅``,
 70/30 split). This module holds those trajectories in memory (:class:`Trajectory`,
 :class:`TrajectorySet`), stores them in a versioned HDF5 layout, validates that layout on load and
-makes the seeded, recorded split (:class:`DatasetSplit`). It depends on numpy and h5py only.
+makes the seeded, recorded split (:class:`DatasetSplit`). It depends on numpy, and on h5py for
+reading and writing files (imported there, so the reward path runs where h5py is absent).
 
 HDF5 layout (format ``video2stl-trajectories``, version 1; ``docs/DATASETS.md`` has the full
 description and the standard signal names)::
@@ -27,13 +28,15 @@ import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import h5py
 import numpy as np
 import numpy.typing as npt
 
 from video2stl.errors import Video2STLError
+
+if TYPE_CHECKING:
+    import h5py
 
 FORMAT_NAME = "video2stl-trajectories"
 FORMAT_VERSION = 1
@@ -331,6 +334,8 @@ class TrajectorySet:
         )
         os.close(descriptor)
         temporary = Path(temporary_name)
+        import h5py
+
         try:
             with h5py.File(temporary, "w", libver=_LIBVER, track_order=True) as handle:
                 handle.attrs["format"] = FORMAT_NAME
@@ -361,6 +366,8 @@ class TrajectorySet:
         source = Path(path)
         if not source.exists():
             raise FileNotFoundError(f"trajectory file {str(source)!r} does not exist")
+        import h5py
+
         try:
             with h5py.File(source, "r") as handle:
                 return _read_set(handle, source)
@@ -417,6 +424,8 @@ def _int_attr(node: h5py.Group | h5py.File, name: str, where: str) -> int:
 
 
 def _read_set(handle: h5py.File, source: Path) -> TrajectorySet:
+    import h5py
+
     where = str(source)
     name = _attr(handle, "format", where)
     name = name.decode("utf-8") if isinstance(name, bytes) else name
@@ -455,6 +464,8 @@ def _read_set(handle: h5py.File, source: Path) -> TrajectorySet:
 
 
 def _read_trajectory(node: h5py.Group, location: str) -> Trajectory:
+    import h5py
+
     success_raw = _attr(node, "success", location)
     if isinstance(success_raw, (bool, np.bool_)):
         success = bool(success_raw)

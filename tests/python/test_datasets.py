@@ -514,3 +514,25 @@ def test_embedded_successes_are_real_pushes(embedded: TrajectorySet) -> None:
             s = trajectory.signals
             moved = np.linalg.norm(s["object_pos"][-1, :2] - s["object_pos"][0, :2])
             assert moved < 0.01
+
+
+def test_reward_path_imports_without_h5py() -> None:
+    """h5py is imported only to read or write files: the reward path runs where it is absent
+    (the GPU machine is given no h5py wheel)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['h5py'] = None\n"
+        "import video2stl.reward, video2stl.grounding.pipeline\n"
+        "from video2stl.datasets import TrajectorySet\n"
+        "try:\n"
+        "    TrajectorySet.load(sys.argv[1])\n"
+        "except ImportError:\n"
+        "    print('load needs h5py')\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(EMBEDDED)], capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "load needs h5py"
