@@ -1,4 +1,4 @@
-"""``video2stl maniskill collect|ground|train|eval|plot TASK ...`` (issue 7, paper Sec. 5.2).
+"""``video2stl maniskill collect|ground|train|eval|plot TASK ...`` and ``table`` (issue 7, paper Sec. 5.2).
 
 * ``collect TASK`` — expert trajectories ``D+`` (and failures) for ``TASK`` into an HDF5 file
   (:func:`video2stl.maniskill.experts.collect`).
@@ -12,6 +12,8 @@
   written to ``results/maniskill/<task>/<method>.json`` with the weights beside it, and a
   rendered rollout video.
 * ``plot TASK METHOD=progress.csv ...`` — the learning curves of several runs in one figure.
+* ``table`` — every results JSON under ``results/maniskill`` as one Markdown table (mean ± std
+  over the seeds that have a file), with the paper's figures beside each row.
 
 TASK is a ManiSkill env id (``PushCube-v1``) or the task's bank name (``pushcube``). Defaults
 follow ManiSkill's PPO baseline (state observations, ``pd_joint_delta_pos``, seed 1, partial
@@ -239,6 +241,24 @@ def _plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _table(args: argparse.Namespace) -> int:
+    from video2stl.maniskill.results import collect_rows, results_table
+
+    if not args.root.is_dir():
+        raise FileNotFoundError(f"--root {args.root}: no such folder")
+    rows = collect_rows(args.root)
+    if not rows:
+        raise ValueError(f"--root {args.root}: no results JSON below it")
+    text = results_table(rows)
+    if args.output is None:
+        print(text, end="")
+    else:
+        from video2stl.spec.atomic_io import write_text_atomic
+
+        print(f"wrote {write_text_atomic(args.output, text)}")
+    return EXIT_OK
+
+
 def _run(command: str, args: argparse.Namespace, body: Any) -> int:
     try:
         code: int = body(args)
@@ -342,3 +362,9 @@ def register(subparsers: Any) -> None:
     plot.add_argument("-o", "--output", type=Path,
                       help="PNG (results/maniskill/<task short name>/learning_curve.png)")
     plot.set_defaults(func=lambda a: _run("plot", a, _plot))
+
+    table = sub.add_parser("table", help="all results files as one table, beside the paper's")
+    table.add_argument("--root", type=Path, default=Path("results") / "maniskill",
+                       help="results root (results/maniskill)")
+    table.add_argument("-o", "--output", type=Path, help="Markdown file (default: stdout)")
+    table.set_defaults(func=lambda a: _run("table", a, _table))

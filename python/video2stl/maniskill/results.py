@@ -8,11 +8,14 @@ so the evaluation can be re-run (``video2stl maniskill eval TASK --policy <metho
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from video2stl.maniskill.evaluate import SuccessSummary
 from video2stl.maniskill.tasks import task_spec
@@ -77,3 +80,76 @@ def write_results(record: EvaluationRecord, policy: Path, root: Path = RESULTS_R
         shutil.copyfile(policy, temporary)
         temporary.replace(weights)
     return write_json_atomic(path, data)
+
+
+PAPER_SUCCESS: Mapping[str, Mapping[str, tuple[float, float]]] = {
+    "pushcube": {"video2stl": (95.0, 93.0), "native": (100.0, 84.0)},
+    "stackcube": {"video2stl": (98.0, 95.0), "native": (73.0, 52.0)},
+    "liftpegupright": {"video2stl": (59.0, 5.0), "native": (98.0, 47.0)},
+    "placesphere": {"video2stl": (91.0, 75.0), "native": (55.0, 55.0)},
+}
+"""Success-once / success-at-end in % reported by the paper (Sec. 5.2 "Results" and
+Fig. ``manip_results``), at the paper's budgets, for the table beside ours."""
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """One (task, method, env-step budget) over every seed that has a results file."""
+
+    task: str
+    method: str
+    env_steps: int
+    seeds: tuple[int, ...]
+    once: tuple[float, ...]
+    at_end: tuple[float, ...]
+    episode_std: tuple[float, float]
+    files: tuple[str, ...]
+
+    def cell(self, which: int) -> str:
+        """Success-once (``which`` 0) or -at-end (1) in %: ``mean ± std`` over the seeds, or
+        with one seed its value and the standard deviation over its episodes (``± x ep``)."""
+        a = np.asarray(self.at_end if which else self.once) * 100.0
+        if a.size == 1:
+            return f"{a[0]:.1f} (± {self.episode_std[which] * 100.0:.1f} ep)"
+        return f"{a.mean():.1f} ± {a.std():.1f}"
+
+
+def collect_rows(root: Path = RESULTS_ROOT) -> list[ResultRow]:
+    """Every results JSON under ``root`` (at any depth: other seeds or budgets live in
+    sub-folders), grouped by task, method and env steps trained."""
+    groups: dict[tuple[str, str, int], list[tuple[Path, dict[str, Any]]]] = {}
+    for path in sorted(root.rglob("*.json")):
+        data = json.loads(path.read_text())
+        if not isinstance(data, dict) or any(k not in data for k in REQUIRED):
+            continue
+        key = (task_spec(data["task"]).bank, str(data["method"]), int(data["env_steps_trained"]))
+        groups.setdefault(key, []).append((path, data))
+    rows = []
+    for (task, method, steps), entries in sorted(groups.items()):
+        seeds = [int(d["seed"]) for _, d in entries]
+        if len(set(seeds)) != len(seeds):
+            where = ", ".join(str(p) for p, _ in entries)
+            raise ValueError(f"{task} {method} at {steps} env steps: one seed twice ({where})")
+        first = entries[0][1]
+        rows.append(ResultRow(
+            task, method, steps, tuple(seeds),
+            tuple(float(d["success_once"]["mean"]) for _, d in entries),
+            tuple(float(d["success_at_end"]["mean"]) for _, d in entries),
+            (float(first["success_once"]["std"]), float(first["success_at_end"]["std"])),
+            tuple(str(p.relative_to(root)) for p, _ in entries)))
+    return rows
+
+
+def results_table(rows: list[ResultRow]) -> str:
+    """A Markdown table of ``rows`` with the paper's figures of the same task and reward kind
+    (``native`` or Video2STL) beside each."""
+    lines = ["| task | method | env steps | seeds | success-once % | success-at-end % | "
+             "paper once / end % | files |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        kind = "native" if r.method == "native" else "video2stl"
+        paper = PAPER_SUCCESS.get(r.task, {}).get(kind)
+        cited = f"{paper[0]:.0f} / {paper[1]:.0f}" if paper else ""
+        seeds = ",".join(str(s) for s in r.seeds)
+        lines.append(f"| {r.task} | {r.method} | {r.env_steps:,} | {seeds} | {r.cell(0)} | "
+                     f"{r.cell(1)} | {cited} | {', '.join(r.files)} |")
+    return "\n".join(lines) + "\n"
