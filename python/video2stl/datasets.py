@@ -24,7 +24,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from video2stl.errors import Video2STLError
+from video2stl.spec.atomic_io import temporary_beside
 
 if TYPE_CHECKING:
     import h5py
@@ -328,30 +328,18 @@ class TrajectorySet:
         with :func:`os.replace`, so ``path`` is never left partially written. Signals are stored
         as float64, gzip-compressed (HDF5 1.10 file format).
         """
-        target = Path(path)
-        descriptor, temporary_name = tempfile.mkstemp(
-            prefix=f".{target.name}.", suffix=".tmp", dir=target.parent if target.parent else "."
-        )
-        os.close(descriptor)
-        temporary = Path(temporary_name)
         import h5py
 
-        try:
-            with h5py.File(temporary, "w", libver=_LIBVER, track_order=True) as handle:
-                handle.attrs["format"] = FORMAT_NAME
-                handle.attrs["format_version"] = FORMAT_VERSION
-                handle.attrs["num_trajectories"] = len(self.trajectories)
-                handle.attrs["meta"] = json.dumps(dict(self.meta))
-                group = handle.create_group("trajectories", track_order=True)
-                for index, trajectory in enumerate(self.trajectories):
-                    _write_trajectory(group.create_group(f"{index:06d}"), trajectory)
-            with open(temporary, "rb") as written:
-                os.fsync(written.fileno())
-            os.chmod(temporary, _new_file_mode())
-            os.replace(temporary, target)
-        except BaseException:
-            temporary.unlink(missing_ok=True)
-            raise
+        with temporary_beside(path) as temporary, h5py.File(
+            temporary, "w", libver=_LIBVER, track_order=True
+        ) as handle:
+            handle.attrs["format"] = FORMAT_NAME
+            handle.attrs["format_version"] = FORMAT_VERSION
+            handle.attrs["num_trajectories"] = len(self.trajectories)
+            handle.attrs["meta"] = json.dumps(dict(self.meta))
+            group = handle.create_group("trajectories", track_order=True)
+            for index, trajectory in enumerate(self.trajectories):
+                _write_trajectory(group.create_group(f"{index:06d}"), trajectory)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> TrajectorySet:
@@ -375,13 +363,6 @@ class TrajectorySet:
             raise
         except (OSError, KeyError, RuntimeError, TypeError, ValueError) as exc:
             raise DatasetError(f"{source}: not a readable trajectory file ({exc})") from exc
-
-
-def _new_file_mode() -> int:
-    """Permission bits of a freshly created file under the current umask (mkstemp uses 0600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
 
 
 def _write_trajectory(group: h5py.Group, trajectory: Trajectory) -> None:

@@ -30,8 +30,8 @@ import numpy as np
 from video2stl.datasets import Trajectory, TrajectorySet
 from video2stl.filtering import recorded_split, robustness_on
 from video2stl.grounding.artifact import GroundedBank
-from video2stl.grounding.files import atomic_write_bytes, atomic_write_text
 from video2stl.ranking import ranking_check
+from video2stl.spec.atomic_io import write_bytes_atomic, write_text_atomic
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -79,7 +79,7 @@ def _save(figure: Figure, path: Path) -> Path:
     FigureCanvasAgg(figure)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=100)
-    atomic_write_bytes(path, buffer.getvalue())
+    write_bytes_atomic(path, buffer.getvalue())
     return path
 
 
@@ -338,5 +338,5 @@ def write_report(
     example_text = ", ".join(f"{label} trajectory #{index}" for label, index, _ in examples)
     lines += [f"Examples: {example_text}.", ""]
     markdown = directory / "report.md"
-    atomic_write_text(markdown, "\n".join(lines))
+    write_text_atomic(markdown, "\n".join(lines))
     return ReportFiles(markdown=markdown, figures=tuple(figures))

@@ -18,8 +18,8 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from video2stl.grounding.config import GroundingConfig
-from video2stl.grounding.files import atomic_write_text
 from video2stl.grounding.quantiles import GroundingError
+from video2stl.spec.atomic_io import write_text_atomic
 
 FORMAT_NAME: Literal["video2stl-grounded-bank"] = "video2stl-grounded-bank"
 FORMAT_VERSION: Literal[1] = 1
@@ -221,7 +221,7 @@ class GroundedBank(BaseModel):
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write as indented JSON, atomically."""
-        atomic_write_text(path, self.model_dump_json(indent=2) + "\n")
+        write_text_atomic(path, self.model_dump_json(indent=2) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> GroundedBank:

@@ -25,7 +25,6 @@ import platform
 import shlex
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -43,7 +42,7 @@ from video2stl.maniskill.ppo import (
     make_optimizer,
     ppo_update,
 )
-from video2stl.spec.atomic_io import write_text_atomic
+from video2stl.spec.atomic_io import open_atomic, write_text_atomic
 
 CHECKPOINT_VERSION = 1
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -195,18 +194,8 @@ def machine_description(device: torch.device) -> str:
 
 def save_torch_atomic(path: Path, payload: Mapping[str, Any]) -> Path:
     """``torch.save`` to a temporary file next to ``path``, then ``os.replace`` over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
-                                             suffix=".tmp")
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            torch.save(dict(payload), handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with open_atomic(path) as handle:
+        torch.save(dict(payload), handle)
     return path
 
 

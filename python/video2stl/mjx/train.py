@@ -26,7 +26,6 @@ import math
 import os
 import pickle
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
@@ -43,7 +42,7 @@ from brax.training.agents.ppo import train as ppo
 from video2stl.mjx import brax_compat
 from video2stl.mjx.joystick_env import FRAME_SIZE, JoystickEnv, domain_randomize
 from video2stl.mjx.ppo_settings import PPOSettings
-from video2stl.spec.atomic_io import write_json_atomic
+from video2stl.spec.atomic_io import open_atomic, write_json_atomic
 
 brax_compat.install()  # brax looks jax.device_put_replicated up at call time
 
@@ -77,21 +76,8 @@ def network_factory(settings: PPOSettings) -> Callable[..., Any]:
 
 
 def _write_pickle_atomic(path: Path, value: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
-                                             suffix=".tmp")
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            pickle.dump(value, handle, protocol=pickle.HIGHEST_PROTOCOL)
-            handle.flush()
-            os.fsync(handle.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with open_atomic(path) as handle:
+        pickle.dump(value, handle, protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def save_params(path: str | os.PathLike[str], params: Params, meta: Mapping[str, Any]) -> None:

@@ -1,35 +1,72 @@
-"""Atomic file writes for every artifact of the specification layer (traces, banks, caches, schemas).
+"""Atomic file writes for every artifact the package writes (traces, banks, caches, schemas,
+reports, checkpoints, results).
 
-A file is written to a temporary file in its own directory and moved over the target with
-:func:`os.replace`, so a reader never sees a partly written file.
+A file is written to a temporary file in its own directory, flushed to disk and moved over the
+target with :func:`os.replace`, so a reader sees the old file or the whole new one, never a part.
+The new file gets the target's current permissions, or ``0o666`` less the process umask (the
+temporary file itself is created ``0o600``).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
+
+
+def new_file_mode(target: Path) -> int:
+    """The target's current permissions, else the usual ``0o666`` less the process umask."""
+    if target.exists():
+        return stat.S_IMODE(target.stat().st_mode)
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+@contextmanager
+def temporary_beside(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A temporary path next to ``path`` (parents created) for writers that open files by name;
+    moved over ``path`` when the block ends, removed if it raises."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    descriptor, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.",
+                                        suffix=".tmp")
+    os.close(descriptor)
+    temporary = Path(name)
+    try:
+        yield temporary
+        with open(temporary, "rb") as written:
+            os.fsync(written.fileno())
+        os.chmod(temporary, new_file_mode(target))
+        os.replace(temporary, target)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+
+
+@contextmanager
+def open_atomic(path: str | os.PathLike[str]) -> Iterator[IO[bytes]]:
+    """A binary file handle whose content replaces ``path`` when the block ends."""
+    with temporary_beside(path) as temporary, open(temporary, "wb") as handle:
+        yield handle
+        handle.flush()
+
+
+def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically, creating parent directories; returns the path."""
+    with open_atomic(path) as handle:
+        handle.write(data)
+    return Path(path)
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically, creating parent directories; returns the path."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(
-        dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
-    )
-    try:
-        with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return target
+    return write_bytes_atomic(path, text.encode("utf-8"))
 
 
 def dumps_json(data: Any) -> str:
