@@ -24,12 +24,12 @@ from video2stl.datasets import TrajectorySet
 from video2stl.filtering import filter_bank
 from video2stl.grounding.artifact import GroundedBank
 from video2stl.grounding.config import GroundingConfig
-from video2stl.grounding.files import atomic_write_text
 from video2stl.grounding.pipeline import ground_bank
 from video2stl.grounding.registry import groundable_predicates
 from video2stl.maniskill.tasks import TASKS
 from video2stl.ranking import ranking_check
 from video2stl.reward import build_reward
+from video2stl.spec.atomic_io import write_text_atomic
 from video2stl.spec.bank_models import bank_domain
 from video2stl.spec.banks import embedded_path
 from video2stl.spec.loading import load_bank
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{spec.env_id} ({data_path}): {time.monotonic() - started:.1f} s",
               file=sys.stderr)
     lines.append("")
-    atomic_write_text(args.out, "\n".join(lines))
+    write_text_atomic(args.out, "\n".join(lines))
     print(f"wrote {args.out}")
     return 0
 
