@@ -1,4 +1,5 @@
-//! The env-lane engine of the online rolling monitor (Sec. 4.6.1), hard semantics.
+//! The env-lane engine of the online rolling monitor (Sec. 4.6.1), for the hard and the smooth
+//! semantics.
 //!
 //! An RL loop pushes every environment in lockstep through the same compiled bank, so the
 //! state is laid out with environments as the innermost axis: tiles of up to [`TILE`] envs,
@@ -30,11 +31,18 @@
 //!   provisional positions `(T - span(c), T]` are reduced by one suffix scan per push (and one
 //!   prefix scan where a window ends before `T`) and joined to the accumulators; when
 //!   `span(c) = 0` there are none and the accumulator is the value itself.
+//!
+//! The smooth semantics (Sec. 4.5, eq. 3) run the same passes: their reductions merge
+//! associatively too, so an accumulator, a scan entry or an n-ary Boolean node is a
+//! Boltzmann-sum state of [`Reduce::K`] numbers per env ([`crate::soft_lanes`]) where the hard
+//! one is a single `min` or `max`, and a temporal node's values are its states read out
+//! (`finish`). The semantics is a type parameter ([`Logic`]), so each is compiled on its own.
 
 use rayon::prelude::*;
 
 use crate::formula::TemporalOp;
-use crate::program::{Instr, Program};
+use crate::program::{Instr, Program, Semantics};
+use crate::soft_lanes::Smooth;
 
 /// Envs per tile: the length of one lane.
 pub const TILE: usize = 64;
@@ -113,11 +121,14 @@ struct Layout {
     arena_len: usize,
     scan_len: usize,
     preds: usize,
+    /// Numbers per env in an accumulator or a scan entry ([`Reduce::K`]).
+    k: usize,
 }
 
 /// The env-lane state of a rolling monitor.
 pub struct Lanes {
     layout: Layout,
+    sem: Semantics,
     /// Tiles of `tile_len` samples, `[slot][position][env]` inside each.
     data: Vec<f64>,
     /// Per env: the clock position of its first sample since its last reset.
@@ -126,11 +137,12 @@ pub struct Lanes {
     clock: usize,
 }
 
-/// Per-thread buffers of a push: the arena, then the suffix and prefix scans.
+/// Per-thread buffers of a push: the arena, the suffix and prefix scans, and one state lane.
 #[derive(Default)]
 struct Scratch {
     arena: Vec<f64>,
     scan: Vec<f64>,
+    tmp: Vec<f64>,
 }
 
 thread_local! {
@@ -154,7 +166,10 @@ fn op_of(ins: &Instr) -> Op {
 }
 
 impl Layout {
-    fn new(prog: &Program, envs: usize, window: usize) -> Option<Layout> {
+    /// `k` numbers per env in an accumulator: `1` keeps the hard layout, where a temporal node
+    /// whose child has no span keeps its values as its accumulators; above `1` every temporal
+    /// node keeps accumulators apart from its values, and may be read lazily.
+    fn new(prog: &Program, envs: usize, window: usize, k: usize) -> Option<Layout> {
         let crate::program::Reach { lo, span, .. } = prog.reach();
         let width = envs.min(TILE);
         let ops: Vec<Op> = prog.instrs().iter().map(op_of).collect();
@@ -198,7 +213,7 @@ impl Layout {
                 && depth[i] < LAZY_DEPTH
                 && match &ops[i] {
                     Op::Atom(_) => false,
-                    Op::Temporal { child, .. } => sc(*child) > 0,
+                    Op::Temporal { child, .. } => sc(*child) > 0 || k > 1,
                     _ => true,
                 };
             let kids: Vec<usize> = match &ops[i] {
@@ -223,24 +238,26 @@ impl Layout {
             let mut val = Val::Arena(0);
             let mut acc = None;
             if let Some(l) = tracked[i] {
-                let mut ring = |depth: usize| -> Option<Slot> {
+                let mut ring = |depth: usize, k: usize| -> Option<Slot> {
                     let cap = depth.checked_add(1)?;
                     let slot = Slot { base: next, cap };
-                    next = next.checked_add(cap.checked_mul(width)?)?;
+                    next = next.checked_add(cap.checked_mul(width)?.checked_mul(k)?)?;
                     Some(slot)
                 };
                 // Positions a push updates reach back min(span, H - lo).
                 let updated = span[i].min(window - l);
                 match &ops[i] {
-                    Op::Atom(_) => val = Val::Ring(ring(need[i])?),
-                    Op::Temporal { child, .. } if span[*child] == 0 => val = Val::Ring(ring(need[i].max(updated))?),
+                    Op::Atom(_) => val = Val::Ring(ring(need[i], 1)?),
+                    Op::Temporal { child, .. } if span[*child] == 0 && k == 1 => {
+                        val = Val::Ring(ring(need[i].max(updated), 1)?)
+                    }
                     Op::Temporal { child, .. } => {
-                        acc = Some(ring(need[i].max(updated))?);
+                        acc = Some(ring(need[i].max(updated), k)?);
                         let lanes = span[*child].min(window.saturating_add(1));
                         scan = scan.max(lanes);
                         if lazy[i] {
                             val = Val::Lazy(arena);
-                            arena = arena.checked_add(lanes.checked_mul(2)?)?;
+                            arena = arena.checked_add(lanes.checked_mul(2)?.checked_mul(k)?)?;
                         }
                     }
                     _ if lazy[i] => val = Val::Lazy(0),
@@ -267,30 +284,40 @@ impl Layout {
             width,
             tile_len: next,
             arena_len: arena.checked_mul(width)?,
-            scan_len: scan.checked_mul(2)?.checked_mul(width)?,
+            scan_len: scan.checked_mul(2)?.checked_mul(width)?.checked_mul(k)?,
             preds: prog.columns().len(),
+            k,
         })
     }
 }
 
+/// Numbers per env in an accumulator under `sem`.
+fn state_k(sem: Semantics) -> usize {
+    match sem {
+        Semantics::Hard => <Hard as Logic>::Ev::K,
+        Semantics::Smooth { .. } => <Smooth as Logic>::Ev::K,
+    }
+}
+
 impl Lanes {
-    /// Samples of state the lane layout of `prog` keeps for `envs` envs and horizon `window`
-    /// (`None` if that overflows).
-    pub fn state_len(prog: &Program, envs: usize, window: usize) -> Option<usize> {
-        let layout = Layout::new(prog, envs, window)?;
+    /// Samples of state the lane layout of `prog` keeps for `envs` envs, horizon `window` and
+    /// semantics `sem` (`None` if that overflows).
+    pub fn state_len(prog: &Program, envs: usize, window: usize, sem: Semantics) -> Option<usize> {
+        let layout = Layout::new(prog, envs, window, state_k(sem))?;
         envs.div_ceil(layout.width.max(1)).checked_mul(layout.tile_len)
     }
 
     /// Lane state for `envs` envs, all starting at the first push; `None` if it cannot be
     /// allocated.
-    pub fn new(prog: &Program, envs: usize, window: usize) -> Option<Lanes> {
-        let layout = Layout::new(prog, envs, window)?;
+    pub fn new(prog: &Program, envs: usize, window: usize, sem: Semantics) -> Option<Lanes> {
+        let layout = Layout::new(prog, envs, window, state_k(sem))?;
         let len = envs.div_ceil(layout.width.max(1)).checked_mul(layout.tile_len)?;
         let mut data = Vec::new();
         data.try_reserve_exact(len).ok()?;
         data.resize(len, 0.0);
         Some(Lanes {
             layout,
+            sem,
             data,
             start: vec![0; envs],
             clock: 0,
@@ -300,11 +327,29 @@ impl Lanes {
     /// Appends one sample per env (`margins` `[B, P]`, already validated) and writes the rolling
     /// robustness `[B, F]` into `out`. On error nothing is changed.
     pub fn push(&mut self, margins: &[f64], out: &mut [f64]) -> crate::error::Result<()> {
+        match self.sem {
+            Semantics::Hard => self.push_with(Hard, margins, out),
+            Semantics::Smooth {
+                beta_bool,
+                beta_temporal,
+            } => self.push_with(
+                Smooth {
+                    beta_bool,
+                    beta_temporal,
+                },
+                margins,
+                out,
+            ),
+        }
+    }
+
+    fn push_with<L: Logic>(&mut self, logic: L, margins: &[f64], out: &mut [f64]) -> crate::error::Result<()> {
         let Lanes {
             layout,
             data,
             start,
             clock,
+            ..
         } = self;
         let t = *clock;
         let (w, np, nf) = (layout.width, layout.preds, layout.roots.len());
@@ -318,10 +363,12 @@ impl Lanes {
             let rows = &margins[i * w * np..(i * w + envs) * np];
             let starts = &start[i * w..i * w + envs];
             SCRATCH.with(|cell| {
-                let Scratch { arena, scan } = &mut *cell.borrow_mut();
+                let Scratch { arena, scan, tmp } = &mut *cell.borrow_mut();
                 arena.resize(layout.arena_len, 0.0);
                 scan.resize(layout.scan_len, 0.0);
-                push_tile(layout, tile, t, rows, starts, orow, arena, scan);
+                tmp.resize(layout.k * w, 0.0);
+                let bufs = Bufs { arena, scan, tmp };
+                push_tile(layout, logic, tile, t, rows, starts, orow, bufs);
             });
         };
         if start.len() < PARALLEL_ENVS {
@@ -347,42 +394,234 @@ impl Lanes {
     }
 }
 
+/// The per-thread buffers of one tile's push.
+struct Bufs<'a> {
+    arena: &'a mut [f64],
+    scan: &'a mut [f64],
+    tmp: &'a mut [f64],
+}
+
 /// [`Layout::push_tile`], compiled for AVX2 where the CPU has it (four lanes per instruction
-/// instead of two; the lane loops are the same code).
+/// instead of two; the lane loops are the same code, so the results are too).
 #[allow(clippy::too_many_arguments)]
-fn push_tile(
+fn push_tile<L: Logic>(
     layout: &Layout,
+    logic: L,
     tile: &mut [f64],
     t: usize,
     rows: &[f64],
     starts: &[usize],
     out: &mut [f64],
-    arena: &mut [f64],
-    scan: &mut [f64],
+    bufs: Bufs<'_>,
 ) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of the call.
-        unsafe { push_tile_avx2(layout, tile, t, rows, starts, out, arena, scan) };
+        unsafe { push_tile_avx2(layout, logic, tile, t, rows, starts, out, bufs) };
         return;
     }
-    layout.push_tile(tile, t, rows, starts, out, arena, scan);
+    layout.push_tile(logic, tile, t, rows, starts, out, bufs);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
-fn push_tile_avx2(
+fn push_tile_avx2<L: Logic>(
     layout: &Layout,
+    logic: L,
     tile: &mut [f64],
     t: usize,
     rows: &[f64],
     starts: &[usize],
     out: &mut [f64],
-    arena: &mut [f64],
-    scan: &mut [f64],
+    bufs: Bufs<'_>,
 ) {
-    layout.push_tile(tile, t, rows, starts, out, arena, scan);
+    layout.push_tile(logic, tile, t, rows, starts, out, bufs);
+}
+
+/// A reduction of a temporal window over lanes: its state lanes (`K` numbers per env, one
+/// lane of the tile's width each) and, for the per-env read of the roots, single states `S`.
+pub(crate) trait Reduce: Copy {
+    /// Numbers per env in a state.
+    const K: usize;
+    /// One env's state.
+    type S: Copy;
+    /// `d` = the empty set.
+    fn empty(self, d: &mut [f64]);
+    /// `d = {c}` for values `c`.
+    fn lift(self, d: &mut [f64], c: &[f64]);
+    /// `d = d ∪ {c}`.
+    fn fold(self, d: &mut [f64], c: &[f64]);
+    /// `d = {c} ∪ next` (a suffix scan step).
+    fn cons(self, d: &mut [f64], c: &[f64], next: &[f64]);
+    /// `d = prev ∪ {c}` (a prefix scan step).
+    fn snoc(self, d: &mut [f64], prev: &[f64], c: &[f64]);
+    /// Values `o` of the states `x`.
+    fn finish(self, o: &mut [f64], x: &[f64]);
+    /// Values `o` of `x ∪ y`.
+    fn join_finish(self, o: &mut [f64], x: &[f64], y: &[f64]);
+    /// Values `o` of `x` with every lane of `cs` added (`tmp` holds one state lane).
+    fn fold_finish<'a>(self, o: &mut [f64], x: &[f64], cs: impl Iterator<Item = &'a [f64]>, tmp: &mut [f64]);
+    /// Env `k`'s state in a state lane of width `w`.
+    fn get(self, lane: &[f64], w: usize, k: usize) -> Self::S;
+    /// `x ∪ y`.
+    fn merge(self, x: Self::S, y: Self::S) -> Self::S;
+    /// `x ∪ {c}`.
+    fn add(self, x: Self::S, c: f64) -> Self::S;
+    /// The value of a state.
+    fn value(self, x: Self::S) -> f64;
+}
+
+/// A semantics over lanes: its temporal reductions and its Boolean operators.
+pub(crate) trait Logic: Copy + Send + Sync {
+    /// The reduction of `F`.
+    type Ev: Reduce;
+    /// The reduction of `G` (with as many numbers per state as `F`'s).
+    type Alw: Reduce;
+    /// `F`'s reduction.
+    fn eventually(self) -> Self::Ev;
+    /// `G`'s reduction.
+    fn always(self) -> Self::Alw;
+    /// `o` = AND (`is_and`) or OR of the operand lanes (at least one; `tmp` holds one state lane).
+    fn boolean<'a>(self, o: &mut [f64], ops: impl ExactSizeIterator<Item = &'a [f64]>, is_and: bool, tmp: &mut [f64]);
+    /// `o = x -> y`.
+    fn implies(self, o: &mut [f64], x: &[f64], y: &[f64]);
+    /// AND or OR of single values.
+    fn boolean_s(self, vals: impl ExactSizeIterator<Item = f64>, is_and: bool) -> f64;
+    /// `x -> y` of single values.
+    fn implies_s(self, x: f64, y: f64) -> f64;
+}
+
+/// The hard semantics: `max` (`MAX`) or `min` of a window, the state being the value itself.
+#[derive(Debug, Clone, Copy)]
+struct Pick<const MAX: bool>;
+
+impl<const MAX: bool> Reduce for Pick<MAX> {
+    const K: usize = 1;
+    type S = f64;
+
+    #[inline(always)]
+    fn empty(self, d: &mut [f64]) {
+        d.fill(if MAX { f64::NEG_INFINITY } else { f64::INFINITY });
+    }
+
+    #[inline(always)]
+    fn lift(self, d: &mut [f64], c: &[f64]) {
+        d.copy_from_slice(c);
+    }
+
+    #[inline(always)]
+    fn fold(self, d: &mut [f64], c: &[f64]) {
+        fold::<MAX>(d, c);
+    }
+
+    #[inline(always)]
+    fn cons(self, d: &mut [f64], c: &[f64], next: &[f64]) {
+        join::<MAX>(d, c, next);
+    }
+
+    #[inline(always)]
+    fn snoc(self, d: &mut [f64], prev: &[f64], c: &[f64]) {
+        join::<MAX>(d, prev, c);
+    }
+
+    #[inline(always)]
+    fn finish(self, o: &mut [f64], x: &[f64]) {
+        o.copy_from_slice(x);
+    }
+
+    #[inline(always)]
+    fn join_finish(self, o: &mut [f64], x: &[f64], y: &[f64]) {
+        join::<MAX>(o, x, y);
+    }
+
+    #[inline(always)]
+    fn fold_finish<'a>(self, o: &mut [f64], x: &[f64], cs: impl Iterator<Item = &'a [f64]>, _tmp: &mut [f64]) {
+        o.copy_from_slice(x);
+        for c in cs {
+            fold::<MAX>(o, c);
+        }
+    }
+
+    #[inline]
+    fn get(self, lane: &[f64], _w: usize, k: usize) -> f64 {
+        lane[k]
+    }
+
+    #[inline]
+    fn merge(self, x: f64, y: f64) -> f64 {
+        pick::<MAX>(x, y)
+    }
+
+    #[inline]
+    fn add(self, x: f64, c: f64) -> f64 {
+        pick::<MAX>(x, c)
+    }
+
+    #[inline]
+    fn value(self, x: f64) -> f64 {
+        x
+    }
+}
+
+/// The hard semantics over lanes.
+#[derive(Debug, Clone, Copy)]
+struct Hard;
+
+impl Logic for Hard {
+    type Ev = Pick<true>;
+    type Alw = Pick<false>;
+
+    #[inline(always)]
+    fn eventually(self) -> Pick<true> {
+        Pick
+    }
+
+    #[inline(always)]
+    fn always(self) -> Pick<false> {
+        Pick
+    }
+
+    #[inline(always)]
+    fn boolean<'a>(
+        self,
+        o: &mut [f64],
+        mut ops: impl ExactSizeIterator<Item = &'a [f64]>,
+        is_and: bool,
+        _tmp: &mut [f64],
+    ) {
+        let Some(first) = ops.next() else { return };
+        o.copy_from_slice(first);
+        for x in ops {
+            if is_and {
+                for (o, &x) in o.iter_mut().zip(x) {
+                    *o = o.min(x);
+                }
+            } else {
+                for (o, &x) in o.iter_mut().zip(x) {
+                    *o = o.max(x);
+                }
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn implies(self, o: &mut [f64], x: &[f64], y: &[f64]) {
+        for ((o, &x), &y) in o.iter_mut().zip(x).zip(y) {
+            *o = (-x).max(y);
+        }
+    }
+
+    fn boolean_s(self, mut vals: impl ExactSizeIterator<Item = f64>, is_and: bool) -> f64 {
+        let first = vals
+            .next()
+            .unwrap_or(if is_and { f64::INFINITY } else { f64::NEG_INFINITY });
+        vals.fold(first, |v, x| if is_and { v.min(x) } else { v.max(x) })
+    }
+
+    fn implies_s(self, x: f64, y: f64) -> f64 {
+        (-x).max(y)
+    }
 }
 
 #[inline]
@@ -442,16 +681,17 @@ impl Layout {
     /// One push for the envs of one tile: `rows` `[n, P]`, `starts` `[n]`, `out` `[n, F]`.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn push_tile(
+    fn push_tile<L: Logic>(
         &self,
+        logic: L,
         tile: &mut [f64],
         t: usize,
         rows: &[f64],
         starts: &[usize],
         out: &mut [f64],
-        arena: &mut [f64],
-        scan: &mut [f64],
+        bufs: Bufs<'_>,
     ) {
+        let Bufs { arena, scan, tmp } = bufs;
         let (w, np, h) = (self.width, self.preds, self.window);
         for node in &self.nodes {
             let Some(lo) = node.lo else { continue };
@@ -501,29 +741,12 @@ impl Layout {
                     let is_and = matches!(node.op, Op::And(_));
                     for u in from..=t {
                         let o = &mut own[dst(u)..dst(u) + w];
-                        o.copy_from_slice(rd.lane(cs[0], u));
-                        for &c in &cs[1..] {
-                            if is_and {
-                                for (o, &x) in o.iter_mut().zip(rd.lane(c, u)) {
-                                    *o = o.min(x);
-                                }
-                            } else {
-                                for (o, &x) in o.iter_mut().zip(rd.lane(c, u)) {
-                                    *o = o.max(x);
-                                }
-                            }
-                        }
+                        logic.boolean(o, cs.iter().map(|&c| rd.lane(c, u)), is_and, tmp);
                     }
                 }
                 Op::Implies(l, r) => {
                     for u in from..=t {
-                        for ((o, &x), &y) in own[dst(u)..dst(u) + w]
-                            .iter_mut()
-                            .zip(rd.lane(*l, u))
-                            .zip(rd.lane(*r, u))
-                        {
-                            *o = (-x).max(y);
-                        }
+                        logic.implies(&mut own[dst(u)..dst(u) + w], rd.lane(*l, u), rd.lane(*r, u));
                     }
                 }
                 &Op::Temporal { max, a, b, child } => {
@@ -546,9 +769,9 @@ impl Layout {
                         _ => (own, &mut *scan),
                     };
                     if max {
-                        win.update::<true>(&rd, ring, own, scan);
+                        win.update(logic.eventually(), &rd, ring, own, scan, tmp);
                     } else {
-                        win.update::<false>(&rd, ring, own, scan);
+                        win.update(logic.always(), &rd, ring, own, scan, tmp);
                     }
                 }
             }
@@ -564,58 +787,80 @@ impl Layout {
         for (k, &st) in starts.iter().enumerate() {
             let s = t.saturating_sub(h).max(st);
             for (o, &r) in out[k * nf..(k + 1) * nf].iter_mut().zip(&self.roots) {
-                *o = self.value(&rd, r, s, k);
+                *o = self.value(logic, &rd, r, s, k);
             }
         }
     }
 
     /// Node `i` at position `s` for env `k` of the tile, after the lane pass of a push.
-    fn value(&self, rd: &Reader<'_>, i: usize, s: usize, k: usize) -> f64 {
+    fn value<L: Logic>(&self, logic: L, rd: &Reader<'_>, i: usize, s: usize, k: usize) -> f64 {
         let node = &self.nodes[i];
         let Val::Lazy(scan) = node.val else {
             return rd.lane(i, s)[k];
         };
         match &node.op {
-            Op::Not(c) => -self.value(rd, *c, s, k),
+            Op::Not(c) => -self.value(logic, rd, *c, s, k),
             Op::And(cs) | Op::Or(cs) => {
                 let is_and = matches!(node.op, Op::And(_));
-                let mut v = self.value(rd, cs[0], s, k);
-                for &c in &cs[1..] {
-                    let x = self.value(rd, c, s, k);
-                    v = if is_and { v.min(x) } else { v.max(x) };
-                }
-                v
+                logic.boolean_s(cs.iter().map(|&c| self.value(logic, rd, c, s, k)), is_and)
             }
-            Op::Implies(l, r) => (-self.value(rd, *l, s, k)).max(self.value(rd, *r, s, k)),
-            &Op::Temporal { max, a, b, child } => {
-                let (t, w) = (rd.t, rd.w);
-                let Some(acc) = node.acc else {
-                    return rd.lane(i, s)[k];
-                };
-                let x = rd.tile[acc.at(s, w) + k];
-                let lo = node.lo.unwrap_or(0);
-                let first = t
-                    .saturating_add(lo)
-                    .saturating_sub(self.window)
-                    .max(t.saturating_sub(node.span));
-                let cs = self.nodes[child].span;
-                let prov = t.checked_sub(cs).map_or(0, |f| f + 1);
-                let v0 = prov.max(first.saturating_add(a));
-                let (wl, wr) = (s.saturating_add(a).max(prov), s.saturating_add(b).min(t));
-                let m = (t + 1).saturating_sub(v0);
-                let pick2 = |x: f64, y: f64| if max { pick::<true>(x, y) } else { pick::<false>(x, y) };
-                if s < first || wl > wr || v0 > t {
-                    x
-                } else if wr == t {
-                    pick2(x, rd.arena[(scan + wl - v0) * w + k])
-                } else if wl == v0 {
-                    pick2(x, rd.arena[(scan + m + wr - v0) * w + k])
+            Op::Implies(l, r) => logic.implies_s(self.value(logic, rd, *l, s, k), self.value(logic, rd, *r, s, k)),
+            &Op::Temporal { max, child, .. } => {
+                if max {
+                    self.window_value(logic.eventually(), rd, i, scan, child, s, k)
                 } else {
-                    (wl..=wr).fold(x, |v, u| pick2(v, rd.lane(child, u)[k]))
+                    self.window_value(logic.always(), rd, i, scan, child, s, k)
                 }
             }
             Op::Atom(_) => rd.lane(i, s)[k],
         }
+    }
+
+    /// Lazy temporal node `i` (scans at arena lane `scan`) at position `s` for env `k`.
+    #[allow(clippy::too_many_arguments)]
+    fn window_value<R: Reduce>(
+        &self,
+        r: R,
+        rd: &Reader<'_>,
+        i: usize,
+        scan: usize,
+        child: usize,
+        s: usize,
+        k: usize,
+    ) -> f64 {
+        let node = &self.nodes[i];
+        let (t, w) = (rd.t, rd.w);
+        let Some(acc) = node.acc else {
+            return rd.lane(i, s)[k];
+        };
+        let Op::Temporal { a, b, .. } = node.op else {
+            return rd.lane(i, s)[k];
+        };
+        let sw = R::K * w;
+        let x = r.get(&rd.tile[acc.at(s, sw)..acc.at(s, sw) + sw], w, k);
+        let lo = node.lo.unwrap_or(0);
+        let first = t
+            .saturating_add(lo)
+            .saturating_sub(self.window)
+            .max(t.saturating_sub(node.span));
+        let cs = self.nodes[child].span;
+        let prov = t.checked_sub(cs).map_or(0, |f| f + 1);
+        let v0 = prov.max(first.saturating_add(a));
+        let (wl, wr) = (s.saturating_add(a).max(prov), s.saturating_add(b).min(t));
+        let m = (t + 1).saturating_sub(v0);
+        let entry = |j: usize| {
+            let e = scan * w + j * sw;
+            r.get(&rd.arena[e..e + sw], w, k)
+        };
+        r.value(if s < first || wl > wr || v0 > t {
+            x
+        } else if wr == t {
+            r.merge(x, entry(wl - v0))
+        } else if wl == v0 {
+            r.merge(x, entry(m + wr - v0))
+        } else {
+            (wl..=wr).fold(x, |v, u| r.add(v, rd.lane(child, u)[k]))
+        })
     }
 }
 
@@ -636,22 +881,30 @@ struct Window {
 
 impl Window {
     #[inline(always)]
-    fn update<const MAX: bool>(&self, rd: &Reader<'_>, ring: &mut [f64], own: &mut [f64], scan: &mut [f64]) {
+    fn update<R: Reduce>(
+        &self,
+        r: R,
+        rd: &Reader<'_>,
+        ring: &mut [f64],
+        own: &mut [f64],
+        scan: &mut [f64],
+        tmp: &mut [f64],
+    ) {
         let Window { a, b, first, from, .. } = *self;
         let (t, w) = (rd.t, rd.w);
+        let sw = R::K * w;
         let Some(acc) = self.acc else { return };
-        let ident = if MAX { f64::NEG_INFINITY } else { f64::INFINITY };
-        let at = |u: usize| acc.at(u, w) - acc.base;
+        let at = |u: usize| acc.at(u, sw) - acc.base;
         // The newest position starts empty; the child value final at this push joins every
         // accumulator whose window holds it.
-        ring[at(t)..at(t) + w].fill(ident);
+        r.empty(&mut ring[at(t)..at(t) + sw]);
         if let Some(f) = t.checked_sub(self.child_span) {
             if let Some(hi_u) = f.checked_sub(a) {
                 let lo_u = first.max(f.saturating_sub(b));
                 if lo_u <= hi_u {
                     let c = rd.lane(self.child, f);
                     for u in lo_u..=hi_u {
-                        fold::<MAX>(&mut ring[at(u)..at(u) + w], c);
+                        r.fold(&mut ring[at(u)..at(u) + sw], c);
                     }
                 }
             }
@@ -668,23 +921,23 @@ impl Window {
                 return;
             }
             for u in from..=t {
-                own[dst(u)..dst(u) + w].copy_from_slice(&ring[at(u)..at(u) + w]);
+                r.finish(&mut own[dst(u)..dst(u) + w], &ring[at(u)..at(u) + sw]);
             }
             return;
         }
         let m = t - v0 + 1;
-        let (suf, rest) = scan.split_at_mut(m * w);
-        let pre = &mut rest[..m * w];
-        suf[(m - 1) * w..].copy_from_slice(rd.lane(self.child, t));
+        let (suf, rest) = scan.split_at_mut(m * sw);
+        let pre = &mut rest[..m * sw];
+        r.lift(&mut suf[(m - 1) * sw..], rd.lane(self.child, t));
         for j in (0..m - 1).rev() {
-            let (lo, hi) = suf.split_at_mut((j + 1) * w);
-            join::<MAX>(&mut lo[j * w..], rd.lane(self.child, v0 + j), &hi[..w]);
+            let (lo, hi) = suf.split_at_mut((j + 1) * sw);
+            r.cons(&mut lo[j * sw..], rd.lane(self.child, v0 + j), &hi[..sw]);
         }
         if first.saturating_add(b) < t {
-            pre[..w].copy_from_slice(rd.lane(self.child, v0));
+            r.lift(&mut pre[..sw], rd.lane(self.child, v0));
             for j in 1..m {
-                let (lo, hi) = pre.split_at_mut(j * w);
-                join::<MAX>(&mut hi[..w], &lo[(j - 1) * w..], rd.lane(self.child, v0 + j));
+                let (lo, hi) = pre.split_at_mut(j * sw);
+                r.snoc(&mut hi[..sw], &lo[(j - 1) * sw..], rd.lane(self.child, v0 + j));
             }
         }
         if self.lazy {
@@ -694,18 +947,15 @@ impl Window {
             let wl = u.saturating_add(a).max(prov);
             let wr = u.saturating_add(b).min(t);
             let o = &mut own[dst(u)..dst(u) + w];
-            let x = &ring[at(u)..at(u) + w];
+            let x = &ring[at(u)..at(u) + sw];
             if wl > wr || u < first {
-                o.copy_from_slice(x);
+                r.finish(o, x);
             } else if wr == t {
-                join::<MAX>(o, x, &suf[(wl - v0) * w..(wl - v0 + 1) * w]);
+                r.join_finish(o, x, &suf[(wl - v0) * sw..(wl - v0 + 1) * sw]);
             } else if wl == v0 {
-                join::<MAX>(o, x, &pre[(wr - v0) * w..(wr - v0 + 1) * w]);
+                r.join_finish(o, x, &pre[(wr - v0) * sw..(wr - v0 + 1) * sw]);
             } else {
-                o.copy_from_slice(x);
-                for v in wl..=wr {
-                    fold::<MAX>(o, rd.lane(self.child, v));
-                }
+                r.fold_finish(o, x, (wl..=wr).map(|v| rd.lane(self.child, v)), tmp);
             }
         }
     }

@@ -9,7 +9,8 @@
 //! * [`window`]: sliding reductions whose cost does not grow with the window length.
 //! * [`batch`]: full robustness signals and rolling-window robustness (Sec. 4.6.1), offline.
 //! * [`incremental`]: trailing-window evaluation that recomputes only values not yet final.
-//! * [`lanes`]: the env-lane state of the online monitor (envs as the innermost axis).
+//! * [`lanes`]: the env-lane state of the online monitor (envs as the innermost axis), with
+//!   the smooth semantics' lane kernels in `soft_lanes`.
 //! * [`monitor`]: the online rolling-window monitor (Sec. 4.6.1).
 //! * [`prefix`]: the causal prefix monitor for the long-horizon backbone (Sec. 4.6.2).
 //!
@@ -38,6 +39,7 @@ pub mod pool;
 pub mod prefix;
 pub mod program;
 pub mod smooth;
+mod soft_lanes;
 pub mod window;
 
 #[cfg(feature = "python")]

@@ -2,12 +2,12 @@
 //!
 //! `push` returns, per environment, the robustness of every formula at the first sample of the
 //! trailing window `x[max(0, t-H) ..= t]` of the stream since the environment's last reset —
-//! the same numbers [`crate::batch::rolling`] gives. With the hard semantics the state is laid
-//! out in env lanes ([`crate::lanes`]): every env runs the same program in lockstep, one lane
-//! operation per node and position. The smooth semantics, and horizons whose lane state would
-//! be much larger than the per-env rings, run the per-env incremental engine
-//! ([`crate::incremental`]) that the offline rolling robustness uses. Either way no history is
-//! copied, and only node values that are not final yet are updated.
+//! the same numbers [`crate::batch::rolling`] gives (for the smooth semantics, up to rounding).
+//! The state is laid out in env lanes ([`crate::lanes`]): every env runs the same program in
+//! lockstep, one lane operation per node and position, for the hard and the smooth semantics
+//! alike. Horizons whose lane state would be much larger than the per-env rings run the per-env
+//! incremental engine ([`crate::incremental`]) that the offline rolling robustness uses. Either
+//! way no history is copied, and only node values that are not final yet are updated.
 
 use rayon::prelude::*;
 
@@ -74,14 +74,14 @@ impl RollingMonitor {
         }
         let plan = Plan::new(&prog, window);
         let per_env = plan.env_len().and_then(|l| l.checked_mul(envs));
-        let lane_len = Lanes::state_len(&prog, envs, window);
+        let lane_len = Lanes::state_len(&prog, envs, window, sem);
         let lanes_fit = match (lane_len, per_env) {
             (Some(l), Some(p)) => l <= p.saturating_mul(LANE_GROWTH).max(LANE_FLOOR),
             (Some(l), None) => l <= LANE_FLOOR,
             (None, _) => false,
         };
-        let lanes = if sem == Semantics::Hard && lanes_fit {
-            Lanes::new(&prog, envs, window)
+        let lanes = if lanes_fit {
+            Lanes::new(&prog, envs, window, sem)
         } else {
             None
         };

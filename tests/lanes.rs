@@ -1,12 +1,14 @@
 //! The env-lane monitors against direct evaluation, for many envs with partial resets: sizes
-//! on both sides of the lane width (`lanes::TILE`) and of the thread-pool thresholds.
+//! on both sides of the lane width (`lanes::TILE`) and of the thread-pool thresholds. The
+//! smooth monitor is checked against the offline full robustness of each env's window (the
+//! program's own window passes, Sec. 4.5) and, for its sign, against the hard evaluator.
 
 use std::collections::BTreeMap;
 
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use video2stl::batch::{rolling, Dims};
+use video2stl::batch::{robustness, rolling, Dims};
 use video2stl::lanes::{PARALLEL_ENVS, TILE};
 use video2stl::prefix::PARALLEL_ENVS as PREFIX_BLOCK;
 use video2stl::{Backbone, Formula, Node, PrefixMonitor, Program, RollingMonitor, Semantics, TemporalOp};
@@ -28,6 +30,26 @@ fn direct(node: &Node, x: &[Vec<f64>], t: usize) -> f64 {
             }
         }
     }
+}
+
+/// `-1`, `0` or `1`: the sign the sign-preserving semantics keep exactly (Sec. 4.5).
+fn sign(v: f64) -> i8 {
+    if v > 0.0 {
+        1
+    } else if v < 0.0 {
+        -1
+    } else {
+        0
+    }
+}
+
+/// Equal up to rounding: the same infinity, or within `1e-10` relative (absolute below 1).
+fn close(got: f64, want: f64) -> bool {
+    got == want || (got - want).abs() <= 1e-10 * want.abs().max(1.0)
+}
+
+fn beta_strategy() -> impl Strategy<Value = f64> {
+    prop_oneof![Just(0.5), Just(3.0), Just(10.0), Just(100.0), 0.1f64..20.0]
 }
 
 fn formula_strategy() -> impl Strategy<Value = String> {
@@ -116,6 +138,59 @@ proptest! {
                 let out = again.push(row).unwrap();
                 for i in 0..nf {
                     prop_assert_eq!(out[i].to_bits() == offline[t * nf + i].to_bits() || out[i] == offline[t * nf + i], true);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn smooth_lane_monitor_matches_offline_evaluation(texts in prop::collection::vec(formula_strategy(), 1..4), envs in envs_strategy(), window in 0usize..14, steps in 1usize..40, reset_rate in 0u32..4, beta_bool in beta_strategy(), beta_temporal in beta_strategy(), seed in any::<u64>()) {
+        let fs: Vec<Formula> = texts.iter().map(|t| Formula::parse(t, &BTreeMap::new()).unwrap()).collect();
+        let prog = Program::compile(&fs, &columns()).unwrap();
+        let sem = Semantics::smooth(beta_bool, beta_temporal).unwrap();
+        let mut mon = RollingMonitor::new(prog.clone(), envs, window, sem).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut episodes: Vec<Vec<Vec<f64>>> = vec![Vec::new(); envs];
+        let mut trace: Vec<Vec<f64>> = Vec::new();
+        let mut outs: Vec<Vec<f64>> = Vec::new();
+        let nf = fs.len();
+        for t in 0..steps {
+            let mask: Vec<bool> = (0..envs).map(|_| rng.random_range(0..10) < reset_rate).collect();
+            if t > 0 && mask.iter().any(|&m| m) {
+                mon.reset(Some(&mask)).unwrap();
+                for (ep, &m) in episodes.iter_mut().zip(&mask) {
+                    if m {
+                        ep.clear();
+                    }
+                }
+            }
+            let rows: Vec<Vec<f64>> = (0..envs).map(|_| (0..3).map(|_| sample(&mut rng)).collect()).collect();
+            let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+            let out = mon.push(&flat).unwrap();
+            trace.push(rows[0].clone());
+            outs.push(out[..nf].to_vec());
+            for (e, row) in rows.into_iter().enumerate() {
+                episodes[e].push(row);
+                let ep = &episodes[e];
+                prop_assert_eq!(mon.steps()[e], ep.len());
+                let seg = &ep[ep.len().saturating_sub(window + 1)..];
+                let seg_flat: Vec<f64> = seg.iter().flatten().copied().collect();
+                let offline = robustness(&prog, &seg_flat, Dims { envs: 1, time: seg.len(), preds: 3 }, sem).unwrap();
+                for (i, f) in fs.iter().enumerate() {
+                    let (got, want) = (out[e * nf + i], offline[i]);
+                    prop_assert!(close(got, want), "{} env {} of {} t={} window {} betas {} {}: {} vs {}", f, e, envs, t, window, beta_bool, beta_temporal, got, want);
+                    let hard = direct(f.root(), seg, 0);
+                    prop_assert_eq!(sign(got), sign(hard), "{} env {} t={}: smooth {} hard {}", f, e, t, got, hard);
+                }
+            }
+        }
+        // With no reset, env 0 agrees with the per-env engine of the offline rolling robustness.
+        if reset_rate == 0 {
+            let flat: Vec<f64> = trace.iter().flatten().copied().collect();
+            let offline = rolling(&prog, &flat, Dims { envs: 1, time: trace.len(), preds: 3 }, window, sem).unwrap();
+            for (t, out) in outs.iter().enumerate() {
+                for i in 0..nf {
+                    prop_assert!(close(out[i], offline[t * nf + i]), "t={} formula {}: {} vs {}", t, i, out[i], offline[t * nf + i]);
                 }
             }
         }
