@@ -108,6 +108,36 @@ struct Node {
     /// The accumulators of a temporal node whose child has a span (its values are then in the
     /// arena); a temporal node whose child has none keeps them as its values.
     acc: Option<Slot>,
+    /// Above one number per state: the block structure of a lazy temporal node.
+    once: Option<Once>,
+    /// Above one number per state: the arena lane of this node's value at each env's window
+    /// start, for the nodes the root read uses.
+    read: Option<usize>,
+}
+
+/// A lazy temporal node `F_[a,b](c)` / `G_[a,b](c)` of the smooth layout, read only at each
+/// env's window start `s = max(T - H, start)`; the final part of its window,
+/// `[s + a, min(s + b, T - span(c))]`, is kept without an accumulator per position:
+/// * while `s = T - H`, the part is `[L, L + len)` with `L = T - H + a`, a window of fixed
+///   length sliding one position per push and shared by every such env. The child's final
+///   values are cut into blocks of `len` positions; the part is the suffix of `L`'s block from
+///   `L` joined to the prefix of the next block up to its end (van Herk / Gil–Werman). One
+///   prefix state is added per push, and each block's suffix states are computed once, when
+///   `L` enters the block, from a ring of the child's final values;
+/// * while `s = start`, the part grows from `start + a` one value per push: one state per env.
+#[derive(Debug, Clone, Copy)]
+struct Once {
+    /// Length of the sliding part (`0` when it is always empty).
+    len: usize,
+    /// The child's final values over `[L, T - span(c)]`.
+    child: Slot,
+    /// Prefix states of the blocks over the newest positions, from two before the sliding
+    /// part's end.
+    pre: Slot,
+    /// Suffix states of `L`'s block, at `position mod len`.
+    suf: Slot,
+    /// Per env: the growing part.
+    young: Slot,
 }
 
 /// The lane layout of a bank for local horizon `H` and a number of envs.
@@ -232,11 +262,32 @@ impl Layout {
                 }
             }
         }
+        // Above one number per state, the nodes read at each env's window start get a lane.
+        let mut reads = vec![false; n];
+        if k > 1 {
+            for &r in prog.roots() {
+                reads[r] = true;
+            }
+            for i in (0..n).rev() {
+                if !(reads[i] && lazy[i]) {
+                    continue;
+                }
+                match &ops[i] {
+                    Op::Atom(_) | Op::Temporal { .. } => {}
+                    Op::Not(c) => reads[*c] = true,
+                    Op::And(cs) | Op::Or(cs) => cs.iter().for_each(|&c| reads[c] = true),
+                    Op::Implies(l, r) => {
+                        reads[*l] = true;
+                        reads[*r] = true;
+                    }
+                }
+            }
+        }
         let (mut next, mut arena, mut scan) = (0usize, 0usize, 0usize);
         let mut nodes = Vec::with_capacity(n);
         for i in 0..n {
             let mut val = Val::Arena(0);
-            let mut acc = None;
+            let (mut acc, mut once, mut read) = (None, None, None);
             if let Some(l) = tracked[i] {
                 let mut ring = |depth: usize, k: usize| -> Option<Slot> {
                     let cap = depth.checked_add(1)?;
@@ -250,6 +301,25 @@ impl Layout {
                     Op::Atom(_) => val = Val::Ring(ring(need[i], 1)?),
                     Op::Temporal { child, .. } if span[*child] == 0 && k == 1 => {
                         val = Val::Ring(ring(need[i].max(updated), 1)?)
+                    }
+                    &Op::Temporal { a, b, child, .. } if k > 1 && lazy[i] => {
+                        // The sliding part [T - H + a, min(T - H + b, T - span(c))].
+                        let end = b.min(window.saturating_sub(span[child]));
+                        let (len, lag) = match (window >= span[child], end.checked_sub(a)) {
+                            (true, Some(d)) => (d + 1, window - span[child] - end),
+                            _ => (0, 0),
+                        };
+                        once = Some(Once {
+                            len,
+                            child: ring(len.checked_add(lag)?.saturating_sub(1), 1)?,
+                            pre: ring(lag.checked_add(1)?, k)?,
+                            suf: ring(len.saturating_sub(1), k)?,
+                            young: ring(0, k)?,
+                        });
+                        let lanes = span[child].min(window.saturating_add(1));
+                        scan = scan.max(lanes);
+                        val = Val::Lazy(arena);
+                        arena = arena.checked_add(lanes.checked_mul(2)?.checked_mul(k)?)?;
                     }
                     Op::Temporal { child, .. } => {
                         acc = Some(ring(need[i].max(updated), k)?);
@@ -267,6 +337,10 @@ impl Layout {
                     val = Val::Arena(arena);
                     arena = arena.checked_add(need[i].checked_add(1)?)?;
                 }
+                if reads[i] {
+                    read = Some(arena);
+                    arena = arena.checked_add(1)?;
+                }
             }
             nodes.push(Node {
                 op: ops[i].clone(),
@@ -275,6 +349,8 @@ impl Layout {
                 need: need[i],
                 val,
                 acc,
+                once,
+                read,
             });
         }
         Some(Layout {
@@ -366,7 +442,7 @@ impl Lanes {
                 let Scratch { arena, scan, tmp } = &mut *cell.borrow_mut();
                 arena.resize(layout.arena_len, 0.0);
                 scan.resize(layout.scan_len, 0.0);
-                tmp.resize(layout.k * w, 0.0);
+                tmp.resize(2 * layout.k * w, 0.0);
                 let bufs = Bufs { arena, scan, tmp };
                 push_tile(layout, logic, tile, t, rows, starts, orow, bufs);
             });
@@ -462,14 +538,20 @@ pub(crate) trait Reduce: Copy {
     fn join_finish(self, o: &mut [f64], x: &[f64], y: &[f64]);
     /// Values `o` of `x` with every lane of `cs` added (`tmp` holds one state lane).
     fn fold_finish<'a>(self, o: &mut [f64], x: &[f64], cs: impl Iterator<Item = &'a [f64]>, tmp: &mut [f64]);
+    /// `d = x ∪ y`.
+    fn union(self, d: &mut [f64], x: &[f64], y: &[f64]);
+    /// The window `[start + a, start + b]` of each env growing by the value `c` at position
+    /// `f`: `d = {c}` for the envs whose window starts at `f`, `d = d ∪ {c}` for those whose
+    /// window holds `f` after its start; the others keep `d`.
+    fn grow(self, d: &mut [f64], c: &[f64], f: usize, starts: &[usize], a: usize, b: usize);
+    /// The empty state.
+    fn none(self) -> Self::S;
     /// Env `k`'s state in a state lane of width `w`.
     fn get(self, lane: &[f64], w: usize, k: usize) -> Self::S;
-    /// `x ∪ y`.
-    fn merge(self, x: Self::S, y: Self::S) -> Self::S;
+    /// Writes env `k`'s state into a state lane of width `w`.
+    fn put(self, lane: &mut [f64], w: usize, k: usize, x: Self::S);
     /// `x ∪ {c}`.
     fn add(self, x: Self::S, c: f64) -> Self::S;
-    /// The value of a state.
-    fn value(self, x: Self::S) -> f64;
 }
 
 /// A semantics over lanes: its temporal reductions and its Boolean operators.
@@ -486,10 +568,6 @@ pub(crate) trait Logic: Copy + Send + Sync {
     fn boolean<'a>(self, o: &mut [f64], ops: impl ExactSizeIterator<Item = &'a [f64]>, is_and: bool, tmp: &mut [f64]);
     /// `o = x -> y`.
     fn implies(self, o: &mut [f64], x: &[f64], y: &[f64]);
-    /// AND or OR of single values.
-    fn boolean_s(self, vals: impl ExactSizeIterator<Item = f64>, is_and: bool) -> f64;
-    /// `x -> y` of single values.
-    fn implies_s(self, x: f64, y: f64) -> f64;
 }
 
 /// The hard semantics: `max` (`MAX`) or `min` of a window, the state being the value itself.
@@ -543,24 +621,43 @@ impl<const MAX: bool> Reduce for Pick<MAX> {
         }
     }
 
+    #[inline(always)]
+    fn union(self, d: &mut [f64], x: &[f64], y: &[f64]) {
+        join::<MAX>(d, x, y);
+    }
+
+    fn grow(self, d: &mut [f64], c: &[f64], f: usize, starts: &[usize], a: usize, b: usize) {
+        for ((d, &c), &st) in d.iter_mut().zip(c).zip(starts) {
+            if f == st.saturating_add(a) {
+                *d = c;
+            } else if st.saturating_add(a) < f && f <= st.saturating_add(b) {
+                *d = pick::<MAX>(*d, c);
+            }
+        }
+    }
+
+    #[inline]
+    fn none(self) -> f64 {
+        if MAX {
+            f64::NEG_INFINITY
+        } else {
+            f64::INFINITY
+        }
+    }
+
     #[inline]
     fn get(self, lane: &[f64], _w: usize, k: usize) -> f64 {
         lane[k]
     }
 
     #[inline]
-    fn merge(self, x: f64, y: f64) -> f64 {
-        pick::<MAX>(x, y)
+    fn put(self, lane: &mut [f64], _w: usize, k: usize, x: f64) {
+        lane[k] = x;
     }
 
     #[inline]
     fn add(self, x: f64, c: f64) -> f64 {
         pick::<MAX>(x, c)
-    }
-
-    #[inline]
-    fn value(self, x: f64) -> f64 {
-        x
     }
 }
 
@@ -610,17 +707,6 @@ impl Logic for Hard {
         for ((o, &x), &y) in o.iter_mut().zip(x).zip(y) {
             *o = (-x).max(y);
         }
-    }
-
-    fn boolean_s(self, mut vals: impl ExactSizeIterator<Item = f64>, is_and: bool) -> f64 {
-        let first = vals
-            .next()
-            .unwrap_or(if is_and { f64::INFINITY } else { f64::NEG_INFINITY });
-        vals.fold(first, |v, x| if is_and { v.min(x) } else { v.max(x) })
-    }
-
-    fn implies_s(self, x: f64, y: f64) -> f64 {
-        (-x).max(y)
     }
 }
 
@@ -675,6 +761,13 @@ impl<'a> Reader<'a> {
         };
         &self.arena[s..s + self.w]
     }
+
+    /// The state lane (`sw` numbers) of a tile slot at position `p`.
+    #[inline]
+    fn tile_lane(&self, slot: Slot, p: usize, sw: usize) -> &'a [f64] {
+        let i = slot.at(p, sw);
+        &self.tile[i..i + sw]
+    }
 }
 
 impl Layout {
@@ -699,9 +792,10 @@ impl Layout {
             let oldest = t.saturating_add(lo).saturating_sub(h);
             let first = oldest.max(t.saturating_sub(node.span));
             let from = oldest.max(t.saturating_sub(node.need));
-            let ring_base = match (node.val, node.acc) {
-                (_, Some(acc)) | (Val::Ring(acc), None) => acc.base,
-                (Val::Arena(_) | Val::Lazy(_), None) => tile.len(),
+            let ring_base = match (node.val, node.acc, node.once) {
+                (_, Some(acc), _) | (Val::Ring(acc), None, _) => acc.base,
+                (_, None, Some(once)) => once.child.base,
+                (Val::Arena(_) | Val::Lazy(_), None, None) => tile.len(),
             };
             let arena_base = match node.val {
                 Val::Arena(off) | Val::Lazy(off) => off * w,
@@ -761,13 +855,21 @@ impl Layout {
                             Val::Ring(s) => Some(s),
                             Val::Arena(_) | Val::Lazy(_) => None,
                         }),
-                        arena_values: node.acc.is_some(),
+                        arena_values: node.acc.is_some() || node.once.is_some(),
                         lazy: matches!(node.val, Val::Lazy(_)),
                     };
                     let (own, scan) = match node.val {
                         Val::Lazy(_) => (&mut [][..], own),
                         _ => (own, &mut *scan),
                     };
+                    if let Some(once) = node.once {
+                        let shape = (h, a, b, child);
+                        if max {
+                            once.update(logic.eventually(), &rd, ring, ring_base, shape, starts);
+                        } else {
+                            once.update(logic.always(), &rd, ring, ring_base, shape, starts);
+                        }
+                    }
                     if max {
                         win.update(logic.eventually(), &rd, ring, own, scan, tmp);
                     } else {
@@ -775,6 +877,10 @@ impl Layout {
                     }
                 }
             }
+        }
+        if self.k > 1 {
+            self.read_lanes(logic, tile, t, starts, out, arena, tmp);
+            return;
         }
         let rd = Reader {
             nodes: &self.nodes,
@@ -787,80 +893,255 @@ impl Layout {
         for (k, &st) in starts.iter().enumerate() {
             let s = t.saturating_sub(h).max(st);
             for (o, &r) in out[k * nf..(k + 1) * nf].iter_mut().zip(&self.roots) {
-                *o = self.value(logic, &rd, r, s, k);
+                *o = self.value(&rd, r, s, k);
             }
         }
     }
 
-    /// Node `i` at position `s` for env `k` of the tile, after the lane pass of a push.
-    fn value<L: Logic>(&self, logic: L, rd: &Reader<'_>, i: usize, s: usize, k: usize) -> f64 {
+    /// Node `i` at position `s` for env `k` of the tile, after the lane pass of a hard push.
+    fn value(&self, rd: &Reader<'_>, i: usize, s: usize, k: usize) -> f64 {
         let node = &self.nodes[i];
         let Val::Lazy(scan) = node.val else {
             return rd.lane(i, s)[k];
         };
         match &node.op {
-            Op::Not(c) => -self.value(logic, rd, *c, s, k),
+            Op::Not(c) => -self.value(rd, *c, s, k),
             Op::And(cs) | Op::Or(cs) => {
                 let is_and = matches!(node.op, Op::And(_));
-                logic.boolean_s(cs.iter().map(|&c| self.value(logic, rd, c, s, k)), is_and)
+                let mut v = self.value(rd, cs[0], s, k);
+                for &c in &cs[1..] {
+                    let x = self.value(rd, c, s, k);
+                    v = if is_and { v.min(x) } else { v.max(x) };
+                }
+                v
             }
-            Op::Implies(l, r) => logic.implies_s(self.value(logic, rd, *l, s, k), self.value(logic, rd, *r, s, k)),
-            &Op::Temporal { max, child, .. } => {
+            Op::Implies(l, r) => (-self.value(rd, *l, s, k)).max(self.value(rd, *r, s, k)),
+            &Op::Temporal { max, .. } => {
                 if max {
-                    self.window_value(logic.eventually(), rd, i, scan, child, s, k)
+                    self.window_value::<true>(rd, i, scan, s, k)
                 } else {
-                    self.window_value(logic.always(), rd, i, scan, child, s, k)
+                    self.window_value::<false>(rd, i, scan, s, k)
                 }
             }
             Op::Atom(_) => rd.lane(i, s)[k],
         }
     }
 
-    /// Lazy temporal node `i` (scans at arena lane `scan`) at position `s` for env `k`.
-    #[allow(clippy::too_many_arguments)]
-    fn window_value<R: Reduce>(
-        &self,
-        r: R,
-        rd: &Reader<'_>,
-        i: usize,
-        scan: usize,
-        child: usize,
-        s: usize,
-        k: usize,
-    ) -> f64 {
+    /// Lazy temporal node `i` (scans at arena lane `scan`) at position `s` for env `k`, hard.
+    fn window_value<const MAX: bool>(&self, rd: &Reader<'_>, i: usize, scan: usize, s: usize, k: usize) -> f64 {
         let node = &self.nodes[i];
         let (t, w) = (rd.t, rd.w);
-        let Some(acc) = node.acc else {
+        let (Some(acc), &Op::Temporal { a, b, child, .. }) = (node.acc, &node.op) else {
             return rd.lane(i, s)[k];
         };
-        let Op::Temporal { a, b, .. } = node.op else {
-            return rd.lane(i, s)[k];
-        };
-        let sw = R::K * w;
-        let x = r.get(&rd.tile[acc.at(s, sw)..acc.at(s, sw) + sw], w, k);
-        let lo = node.lo.unwrap_or(0);
-        let first = t
-            .saturating_add(lo)
-            .saturating_sub(self.window)
-            .max(t.saturating_sub(node.span));
-        let cs = self.nodes[child].span;
-        let prov = t.checked_sub(cs).map_or(0, |f| f + 1);
+        let x = rd.tile[acc.at(s, w) + k];
+        let first = self.first(node, t);
+        let prov = t.checked_sub(self.nodes[child].span).map_or(0, |f| f + 1);
         let v0 = prov.max(first.saturating_add(a));
         let (wl, wr) = (s.saturating_add(a).max(prov), s.saturating_add(b).min(t));
         let m = (t + 1).saturating_sub(v0);
-        let entry = |j: usize| {
-            let e = scan * w + j * sw;
-            r.get(&rd.arena[e..e + sw], w, k)
-        };
-        r.value(if s < first || wl > wr || v0 > t {
+        if s < first || wl > wr || v0 > t {
             x
         } else if wr == t {
-            r.merge(x, entry(wl - v0))
+            pick::<MAX>(x, rd.arena[(scan + wl - v0) * w + k])
         } else if wl == v0 {
-            r.merge(x, entry(m + wr - v0))
+            pick::<MAX>(x, rd.arena[(scan + m + wr - v0) * w + k])
         } else {
-            (wl..=wr).fold(x, |v, u| r.add(v, rd.lane(child, u)[k]))
-        })
+            (wl..=wr).fold(x, |v, u| pick::<MAX>(v, rd.lane(child, u)[k]))
+        }
+    }
+
+    /// The oldest position of `node` a push updates.
+    fn first(&self, node: &Node, t: usize) -> usize {
+        t.saturating_add(node.lo.unwrap_or(0))
+            .saturating_sub(self.window)
+            .max(t.saturating_sub(node.span))
+    }
+
+    /// Above one number per state: every node the root read uses, at each env's window start,
+    /// into its read lane (children before parents), and the roots into `out`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn read_lanes<L: Logic>(
+        &self,
+        logic: L,
+        tile: &[f64],
+        t: usize,
+        starts: &[usize],
+        out: &mut [f64],
+        arena: &mut [f64],
+        tmp: &mut [f64],
+    ) {
+        let (w, h) = (self.width, self.window);
+        let at = |k: usize| t.saturating_sub(h).max(starts[k]);
+        for (i, node) in self.nodes.iter().enumerate() {
+            let Some(ro) = node.read else { continue };
+            let (arena_lo, hi) = arena.split_at_mut(ro * w);
+            let o = &mut hi[..w];
+            let rd = Reader {
+                nodes: &self.nodes,
+                tile,
+                arena: arena_lo,
+                t,
+                w,
+            };
+            let lane = |c: usize| match self.nodes[c].read {
+                Some(r) => &arena_lo[r * w..(r + 1) * w],
+                None => &arena_lo[..0],
+            };
+            match (node.val, &node.op) {
+                (Val::Lazy(_), Op::Not(c)) => {
+                    for (o, &x) in o.iter_mut().zip(lane(*c)) {
+                        *o = -x;
+                    }
+                }
+                (Val::Lazy(_), Op::And(cs) | Op::Or(cs)) => {
+                    logic.boolean(o, cs.iter().map(|&c| lane(c)), matches!(node.op, Op::And(_)), tmp);
+                }
+                (Val::Lazy(_), Op::Implies(l, r)) => logic.implies(o, lane(*l), lane(*r)),
+                (Val::Lazy(scan), &Op::Temporal { max: true, .. }) => {
+                    self.read_once(logic.eventually(), &rd, node, scan, starts, o, tmp);
+                }
+                (Val::Lazy(scan), &Op::Temporal { max: false, .. }) => {
+                    self.read_once(logic.always(), &rd, node, scan, starts, o, tmp);
+                }
+                _ => {
+                    for (k, o) in o.iter_mut().enumerate().take(starts.len()) {
+                        *o = rd.lane(i, at(k))[k];
+                    }
+                }
+            }
+        }
+        let nf = self.roots.len();
+        for (f, &r) in self.roots.iter().enumerate() {
+            let Some(ro) = self.nodes[r].read else { continue };
+            for (k, &v) in arena[ro * w..ro * w + starts.len()].iter().enumerate() {
+                out[k * nf + f] = v;
+            }
+        }
+    }
+
+    /// A lazy temporal node of the smooth layout at each env's window start: the final part of
+    /// its window from its block structure, joined to the provisional part from its scans.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn read_once<R: Reduce>(
+        &self,
+        r: R,
+        rd: &Reader<'_>,
+        node: &Node,
+        scan: usize,
+        starts: &[usize],
+        o: &mut [f64],
+        tmp: &mut [f64],
+    ) {
+        let (t, w, h) = (rd.t, rd.w, self.window);
+        let sw = R::K * w;
+        let (Some(once), &Op::Temporal { a, b, child, .. }) = (node.once, &node.op) else {
+            return;
+        };
+        let (fin, part) = tmp.split_at_mut(sw);
+        let part = &mut part[..sw];
+        let cs = self.nodes[child].span;
+        let newest = t.checked_sub(cs);
+        // The sliding part, shared by the envs whose window starts at T - H.
+        let old = t.checked_sub(h);
+        match old.filter(|_| once.len > 0) {
+            Some(th) => {
+                let l = th + a;
+                let e = l + once.len - 1;
+                let p = rd.tile_lane(once.pre, e, sw);
+                if l % once.len == 0 {
+                    fin.copy_from_slice(p);
+                } else {
+                    r.union(fin, rd.tile_lane(once.suf, l, sw), p);
+                }
+            }
+            None => r.empty(fin),
+        }
+        let young = rd.tile_lane(once.young, 0, sw);
+        let first = self.first(node, t);
+        let prov = newest.map_or(0, |f| f + 1);
+        let v0 = prov.max(first.saturating_add(a));
+        let m = (t + 1).saturating_sub(v0);
+        for (k, &st) in starts.iter().enumerate() {
+            let s = t.saturating_sub(h).max(st);
+            if old.is_none_or(|th| st > th) {
+                let x = match newest {
+                    Some(f) if once.len > 0 && f >= st.saturating_add(a) => r.get(young, w, k),
+                    _ => r.none(),
+                };
+                r.put(fin, w, k, x);
+            }
+            let (wl, wr) = (s.saturating_add(a).max(prov), s.saturating_add(b).min(t));
+            let at = |j: usize| scan * w + j * sw;
+            let x = if s < first || wl > wr || v0 > t {
+                r.none()
+            } else if wr == t {
+                r.get(&rd.arena[at(wl - v0)..at(wl - v0) + sw], w, k)
+            } else if wl == v0 {
+                r.get(&rd.arena[at(m + wr - v0)..at(m + wr - v0) + sw], w, k)
+            } else {
+                (wl..=wr).fold(r.none(), |v, u| r.add(v, rd.lane(child, u)[k]))
+            };
+            r.put(part, w, k, x);
+        }
+        r.join_finish(o, fin, part);
+    }
+}
+
+impl Once {
+    /// One push: the growing part of each env, and (when there is a sliding part) the newest
+    /// final child value into the ring and the prefix states, and the suffix states of the
+    /// block `L` enters at this push.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn update<R: Reduce>(
+        &self,
+        r: R,
+        rd: &Reader<'_>,
+        ring: &mut [f64],
+        base: usize,
+        (h, a, b, child): (usize, usize, usize, usize),
+        starts: &[usize],
+    ) {
+        let (t, w) = (rd.t, rd.w);
+        let sw = R::K * w;
+        // Without a sliding part no window start reaches a final child value (`a > H - span(c)`).
+        let len = self.len;
+        let Some(f) = t.checked_sub(rd.nodes[child].span).filter(|_| len > 0) else {
+            return;
+        };
+        let c = rd.lane(child, f);
+        let y = self.young.at(0, sw) - base;
+        r.grow(&mut ring[y..y + sw], c, f, starts, a, b);
+        let ci = self.child.at(f, w) - base;
+        ring[ci..ci + w].copy_from_slice(c);
+        // The child ring, then the prefix states, then the suffix states lie in this order.
+        let (p, q) = (self.pre.at(f, sw) - base, self.pre.at(f.wrapping_sub(1), sw) - base);
+        if f % len == 0 {
+            r.lift(&mut ring[p..p + sw], c);
+        } else if q < p {
+            let (lo, hi) = ring.split_at_mut(p);
+            r.snoc(&mut hi[..sw], &lo[q..q + sw], c);
+        } else {
+            let (lo, hi) = ring.split_at_mut(q);
+            r.snoc(&mut lo[p..p + sw], &hi[..sw], c);
+        }
+        let Some(l) = (t + a).checked_sub(h).filter(|l| l % len == 0) else {
+            return;
+        };
+        let (lo, sufs) = ring.split_at_mut(self.suf.base - base);
+        let value = |v: usize| {
+            let i = self.child.at(v, w) - base;
+            &lo[i..i + w]
+        };
+        let last = (len - 1) * sw;
+        r.lift(&mut sufs[last..last + sw], value(l + len - 1));
+        for j in (0..len - 1).rev() {
+            let (x, next) = sufs.split_at_mut((j + 1) * sw);
+            r.cons(&mut x[j * sw..], value(l + j), &next[..sw]);
+        }
     }
 }
 
@@ -893,18 +1174,20 @@ impl Window {
         let Window { a, b, first, from, .. } = *self;
         let (t, w) = (rd.t, rd.w);
         let sw = R::K * w;
-        let Some(acc) = self.acc else { return };
-        let at = |u: usize| acc.at(u, sw) - acc.base;
-        // The newest position starts empty; the child value final at this push joins every
-        // accumulator whose window holds it.
-        r.empty(&mut ring[at(t)..at(t) + sw]);
-        if let Some(f) = t.checked_sub(self.child_span) {
-            if let Some(hi_u) = f.checked_sub(a) {
-                let lo_u = first.max(f.saturating_sub(b));
-                if lo_u <= hi_u {
-                    let c = rd.lane(self.child, f);
-                    for u in lo_u..=hi_u {
-                        r.fold(&mut ring[at(u)..at(u) + sw], c);
+        // A lazy node of the smooth layout keeps no accumulators (see `Once`), only scans.
+        let at = |u: usize| self.acc.map_or(0, |acc| acc.at(u, sw) - acc.base);
+        if self.acc.is_some() {
+            // The newest position starts empty; the child value final at this push joins
+            // every accumulator whose window holds it.
+            r.empty(&mut ring[at(t)..at(t) + sw]);
+            if let Some(f) = t.checked_sub(self.child_span) {
+                if let Some(hi_u) = f.checked_sub(a) {
+                    let lo_u = first.max(f.saturating_sub(b));
+                    if lo_u <= hi_u {
+                        let c = rd.lane(self.child, f);
+                        for u in lo_u..=hi_u {
+                            r.fold(&mut ring[at(u)..at(u) + sw], c);
+                        }
                     }
                 }
             }

@@ -13,7 +13,6 @@
 //! the envs so that the compiler vectorises it, exponential included ([`exp_nonpos`]).
 
 use crate::lanes::{Logic, Reduce};
-use crate::smooth::{smax2, SoftMax};
 
 /// Coordinates of a smooth state: `m`, `s`, `n`.
 const K: usize = 3;
@@ -26,7 +25,8 @@ const TINY: f64 = f64::from_bits(1);
 ///
 /// `x = k ln 2 + r` with `k` the nearest integer to `x / ln 2` (`|r| <= ln 2 / 2`; `k ln 2` is
 /// subtracted in two parts, the first exact) and `e^r` by its Taylor polynomial of degree 13,
-/// whose truncation error is below `0.3466^14 / 14! < 4e-18`; `2^k` is built from its exponent
+/// whose truncation error is below `0.3466^14 / 14! < 4e-18`, evaluated by Estrin's scheme (the
+/// loops over envs are bound by the latency of this chain); `2^k` is built from its exponent
 /// bits. With rounding, the relative error against `f64::exp` measured over 2·10^6 points of
 /// `[-708, 0]` is at most `2.22e-16` (one unit in the last place; the test below checks
 /// `4.5e-16`), far inside the `1e-10` to which the monitor matches the per-env engine.
@@ -56,10 +56,10 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
     let t = y * std::f64::consts::LOG2_E + SHIFT;
     let k = t - SHIFT;
     let r = (y - k * LN2_HI) - k * LN2_LO;
-    let mut p = C[13];
-    for &c in C[..13].iter().rev() {
-        p = p * r + c;
-    }
+    // Estrin's scheme: a dependency chain of depth five instead of Horner's thirteen.
+    let (r2, q) = (r * r, |i: usize| C[i] + C[i + 1] * r);
+    let (r4, s) = (r2 * r2, [q(0) + q(2) * r2, q(4) + q(6) * r2, q(8) + q(10) * r2, q(12)]);
+    let p = (s[0] + s[1] * r4) + (s[2] + s[3] * r4) * (r4 * r4);
     // k is an integer in [-1022, 0]: its offset from SHIFT is in the low bits of t.
     let bits = (t.to_bits() as i64 - SHIFT.to_bits() as i64 + 1023) << 52;
     let v = p * f64::from_bits(bits as u64);
@@ -222,24 +222,57 @@ impl Reduce for Soft {
         self.finish(o, tmp);
     }
 
+    #[inline(always)]
+    fn union(self, d: &mut [f64], x: &[f64], y: &[f64]) {
+        let ((xm, xs, xn), (ym, ys, yn)) = (parts(x), parts(y));
+        let (dm, ds, dn) = parts_mut(d);
+        for ((((dm, ds), dn), ((&m, &s), &n)), ((&m2, &s2), &n2)) in dm
+            .iter_mut()
+            .zip(ds.iter_mut())
+            .zip(dn.iter_mut())
+            .zip(xm.iter().zip(xs).zip(xn))
+            .zip(ym.iter().zip(ys).zip(yn))
+        {
+            (*dm, *ds, *dn) = merge(self.beta, (m, s, n), (m2, s2, n2));
+        }
+    }
+
+    #[inline(always)]
+    fn grow(self, d: &mut [f64], c: &[f64], f: usize, starts: &[usize], a: usize, b: usize) {
+        let (dm, ds, dn) = parts_mut(d);
+        for ((((dm, ds), dn), &c), &st) in dm.iter_mut().zip(ds.iter_mut()).zip(dn.iter_mut()).zip(c).zip(starts) {
+            let z = single(self.sign * c);
+            let (lo, hi) = (st.saturating_add(a), st.saturating_add(b));
+            let grown = merge(self.beta, (*dm, *ds, *dn), z);
+            let keep = (*dm, *ds, *dn);
+            (*dm, *ds, *dn) = if f == lo {
+                z
+            } else if lo < f && f <= hi {
+                grown
+            } else {
+                keep
+            };
+        }
+    }
+
+    #[inline]
+    fn none(self) -> Self::S {
+        single(f64::NEG_INFINITY)
+    }
+
     #[inline]
     fn get(self, lane: &[f64], w: usize, k: usize) -> Self::S {
         (lane[k], lane[w + k], lane[2 * w + k])
     }
 
     #[inline]
-    fn merge(self, x: Self::S, y: Self::S) -> Self::S {
-        merge(self.beta, x, y)
+    fn put(self, lane: &mut [f64], w: usize, k: usize, x: Self::S) {
+        (lane[k], lane[w + k], lane[2 * w + k]) = x;
     }
 
     #[inline]
     fn add(self, x: Self::S, c: f64) -> Self::S {
         merge(self.beta, x, single(self.sign * c))
-    }
-
-    #[inline]
-    fn value(self, x: Self::S) -> f64 {
-        self.sign * value(x)
     }
 }
 
@@ -252,7 +285,7 @@ pub(crate) struct Smooth {
     pub(crate) beta_temporal: f64,
 }
 
-/// `o = out · smax_sp_β(sx · x, sy · y)` lane-wise, as [`smax2`] computes it.
+/// `o = out · smax_sp_β(sx · x, sy · y)` lane-wise, as [`crate::smooth::smax2`] computes it.
 #[inline(always)]
 fn smax2_lanes(beta: f64, o: &mut [f64], x: &[f64], y: &[f64], (sx, sy, out): (f64, f64, f64)) {
     for ((o, &p), &q) in o.iter_mut().zip(x).zip(y) {
@@ -329,22 +362,6 @@ impl Logic for Smooth {
     #[inline(always)]
     fn implies(self, o: &mut [f64], x: &[f64], y: &[f64]) {
         smax2_lanes(self.beta_bool, o, x, y, (-1.0, 1.0, 1.0));
-    }
-
-    fn boolean_s(self, mut vals: impl ExactSizeIterator<Item = f64>, is_and: bool) -> f64 {
-        let sign = if is_and { -1.0 } else { 1.0 };
-        if vals.len() == 2 {
-            let (p, q) = (vals.next().unwrap_or(0.0), vals.next().unwrap_or(0.0));
-            return sign * smax2(sign * p, sign * q, self.beta_bool);
-        }
-        let s = vals.fold(SoftMax::EMPTY, |acc, x| {
-            acc.merge(SoftMax::single(sign * x), self.beta_bool)
-        });
-        sign * s.value()
-    }
-
-    fn implies_s(self, x: f64, y: f64) -> f64 {
-        smax2(-x, y, self.beta_bool)
     }
 }
 
