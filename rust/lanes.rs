@@ -477,8 +477,9 @@ struct Bufs<'a> {
     tmp: &'a mut [f64],
 }
 
-/// [`Layout::push_tile`], compiled for AVX2 where the CPU has it (four lanes per instruction
-/// instead of two; the lane loops are the same code, so the results are too).
+/// [`Layout::push_tile`], compiled for AVX-512 or AVX2 (with FMA) where the CPU has them (eight
+/// or four lanes per instruction instead of two; the lane loops are the same code and use
+/// only correctly rounded operations, so the results are the same on every path).
 #[allow(clippy::too_many_arguments)]
 fn push_tile<L: Logic>(
     layout: &Layout,
@@ -491,16 +492,41 @@ fn push_tile<L: Logic>(
     bufs: Bufs<'_>,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of the call.
-        unsafe { push_tile_avx2(layout, logic, tile, t, rows, starts, out, bufs) };
-        return;
+    if std::arch::is_x86_feature_detected!("fma") {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F and FMA (checked just above), the only
+            // requirements of the call.
+            unsafe { push_tile_avx512(layout, logic, tile, t, rows, starts, out, bufs) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above), the only
+            // requirements of the call.
+            unsafe { push_tile_avx2(layout, logic, tile, t, rows, starts, out, bufs) };
+            return;
+        }
     }
     layout.push_tile(logic, tile, t, rows, starts, out, bufs);
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx512f,fma")]
+#[allow(clippy::too_many_arguments)]
+fn push_tile_avx512<L: Logic>(
+    layout: &Layout,
+    logic: L,
+    tile: &mut [f64],
+    t: usize,
+    rows: &[f64],
+    starts: &[usize],
+    out: &mut [f64],
+    bufs: Bufs<'_>,
+) {
+    layout.push_tile(logic, tile, t, rows, starts, out, bufs);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
 fn push_tile_avx2<L: Logic>(
     layout: &Layout,

@@ -20,8 +20,10 @@ const K: usize = 3;
 /// The smallest positive number: the result when rounding would give the wrong sign.
 const TINY: f64 = f64::from_bits(1);
 
-/// `e^x` for `x <= 0` (`0` below `-708`, where `e^x` is under the smallest normal number), in
-/// straight-line arithmetic the compiler vectorises.
+/// `e^x` for `x <= 0` (`0` below `-708`, where `e^x` is under the smallest normal number, and
+/// for NaN), in straight-line arithmetic the compiler vectorises. The lane loops run compiled
+/// with FMA where the CPU has it (see `lanes::push_tile`); elsewhere `mul_add` is exact in
+/// software, so every path gives the same numbers.
 ///
 /// `x = k ln 2 + r` with `k` the nearest integer to `x / ln 2` (`|r| <= ln 2 / 2`; `k ln 2` is
 /// subtracted in two parts, the first exact) and `e^r` by its Taylor polynomial of degree 13,
@@ -51,15 +53,24 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
         1.0 / 479_001_600.0,
         1.0 / 6_227_020_800.0,
     ];
-    let under = x < -708.0;
+    // Also NaN (from -inf - -inf or inf - inf in a merge): no weight.
+    let under = !(x >= -708.0);
     let y = if under { 0.0 } else { x };
-    let t = y * std::f64::consts::LOG2_E + SHIFT;
+    let t = y.mul_add(std::f64::consts::LOG2_E, SHIFT);
     let k = t - SHIFT;
-    let r = (y - k * LN2_HI) - k * LN2_LO;
+    let r = k.mul_add(-LN2_LO, k.mul_add(-LN2_HI, y));
     // Estrin's scheme: a dependency chain of depth five instead of Horner's thirteen.
-    let (r2, q) = (r * r, |i: usize| C[i] + C[i + 1] * r);
-    let (r4, s) = (r2 * r2, [q(0) + q(2) * r2, q(4) + q(6) * r2, q(8) + q(10) * r2, q(12)]);
-    let p = (s[0] + s[1] * r4) + (s[2] + s[3] * r4) * (r4 * r4);
+    let (r2, q) = (r * r, |i: usize| C[i + 1].mul_add(r, C[i]));
+    let (r4, s) = (
+        r2 * r2,
+        [
+            q(2).mul_add(r2, q(0)),
+            q(6).mul_add(r2, q(4)),
+            q(10).mul_add(r2, q(8)),
+            q(12),
+        ],
+    );
+    let p = s[3].mul_add(r4, s[2]).mul_add(r4 * r4, s[1].mul_add(r4, s[0]));
     // k is an integer in [-1022, 0]: its offset from SHIFT is in the low bits of t.
     let bits = (t.to_bits() as i64 - SHIFT.to_bits() as i64 + 1023) << 52;
     let v = p * f64::from_bits(bits as u64);
@@ -85,11 +96,11 @@ fn merge(beta: f64, x: (f64, f64, f64), y: (f64, f64, f64)) -> (f64, f64, f64) {
     let first = x.0 >= y.0;
     let (hm, hs, hn) = if first { x } else { y };
     let (lm, ls, ln) = if first { y } else { x };
-    // The smaller one adds nothing when empty, under `+inf`, or non-positive under a positive.
-    let keep = ls == 0.0 || hm == f64::INFINITY || (hm > 0.0 && lm <= 0.0);
-    let e = exp_nonpos(if keep { 0.0 } else { beta * (lm - hm) });
-    let e = if keep { 0.0 } else { e };
-    (hm, hs + ls * e, hn + ln * e)
+    // The smaller one adds nothing when empty (`lm = -inf`) or under `+inf` (the exponent is
+    // then `-inf` or NaN), or when it is non-positive under a positive.
+    let excl = hm > 0.0 && lm <= 0.0;
+    let e = exp_nonpos(if excl { f64::NEG_INFINITY } else { beta * (lm - hm) });
+    (hm, ls.mul_add(e, hs), ln.mul_add(e, hn))
 }
 
 /// `smax_sp_β` of a state (`-inf` when empty); its sign is that of the maximum.
