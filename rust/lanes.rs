@@ -167,7 +167,7 @@ pub struct Lanes {
     clock: usize,
 }
 
-/// Per-thread buffers of a push: the arena, the suffix and prefix scans, and one state lane.
+/// Per-thread buffers of a push: the arena, the suffix and prefix scans, and two state lanes.
 #[derive(Default)]
 struct Scratch {
     arena: Vec<f64>,
@@ -652,6 +652,7 @@ impl<const MAX: bool> Reduce for Pick<MAX> {
         join::<MAX>(d, x, y);
     }
 
+    #[inline(always)]
     fn grow(self, d: &mut [f64], c: &[f64], f: usize, starts: &[usize], a: usize, b: usize) {
         for ((d, &c), &st) in d.iter_mut().zip(c).zip(starts) {
             if f == st.saturating_add(a) {

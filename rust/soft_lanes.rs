@@ -224,6 +224,7 @@ impl Reduce for Soft {
         }
     }
 
+    #[inline(always)]
     fn fold_finish<'a>(self, o: &mut [f64], x: &[f64], cs: impl Iterator<Item = &'a [f64]>, tmp: &mut [f64]) {
         let tmp = &mut tmp[..x.len()];
         tmp.copy_from_slice(x);
@@ -266,22 +267,22 @@ impl Reduce for Soft {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn none(self) -> Self::S {
         single(f64::NEG_INFINITY)
     }
 
-    #[inline]
+    #[inline(always)]
     fn get(self, lane: &[f64], w: usize, k: usize) -> Self::S {
         (lane[k], lane[w + k], lane[2 * w + k])
     }
 
-    #[inline]
+    #[inline(always)]
     fn put(self, lane: &mut [f64], w: usize, k: usize, x: Self::S) {
         (lane[k], lane[w + k], lane[2 * w + k]) = x;
     }
 
-    #[inline]
+    #[inline(always)]
     fn add(self, x: Self::S, c: f64) -> Self::S {
         merge(self.beta, x, single(self.sign * c))
     }
