@@ -1091,6 +1091,22 @@ impl Layout {
         let prov = newest.map_or(0, |f| f + 1);
         let v0 = prov.max(first.saturating_add(a));
         let m = (t + 1).saturating_sub(v0);
+        let at = |j: usize| scan * w + j * sw;
+        // Every env's window starting at T - H (no reset in the last H pushes) reads the same
+        // scan entry: one lane operation.
+        if let Some(s) = old.filter(|&th| starts.iter().all(|&st| st <= th)) {
+            let (wl, wr) = (s.saturating_add(a).max(prov), s.saturating_add(b).min(t));
+            if s < first || wl > wr || v0 > t {
+                r.finish(o, fin);
+                return;
+            } else if wr == t {
+                r.join_finish(o, fin, &rd.arena[at(wl - v0)..at(wl - v0) + sw]);
+                return;
+            } else if wl == v0 {
+                r.join_finish(o, fin, &rd.arena[at(m + wr - v0)..at(m + wr - v0) + sw]);
+                return;
+            }
+        }
         for (k, &st) in starts.iter().enumerate() {
             let s = t.saturating_sub(h).max(st);
             if old.is_none_or(|th| st > th) {
@@ -1101,7 +1117,6 @@ impl Layout {
                 r.put(fin, w, k, x);
             }
             let (wl, wr) = (s.saturating_add(a).max(prov), s.saturating_add(b).min(t));
-            let at = |j: usize| scan * w + j * sw;
             let x = if s < first || wl > wr || v0 > t {
                 r.none()
             } else if wr == t {
