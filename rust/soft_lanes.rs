@@ -54,7 +54,7 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
         1.0 / 6_227_020_800.0,
     ];
     // Also NaN (from -inf - -inf or inf - inf in a merge): no weight.
-    let under = !(x >= -708.0);
+    let under = x < -708.0 || x.is_nan();
     let y = if under { 0.0 } else { x };
     let t = y.mul_add(std::f64::consts::LOG2_E, SHIFT);
     let k = t - SHIFT;
