@@ -53,8 +53,10 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
         1.0 / 479_001_600.0,
         1.0 / 6_227_020_800.0,
     ];
-    // Also NaN (from -inf - -inf or inf - inf in a merge): no weight.
-    let under = x < -708.0 || x.is_nan();
+    // Also NaN (from -inf - -inf or inf - inf in a merge): no weight. One unordered compare
+    // (`!(x >= l)` is true for NaN) where `x < l || x.is_nan()` takes two.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    let under = !(x >= -708.0);
     let y = if under { 0.0 } else { x };
     let t = y.mul_add(std::f64::consts::LOG2_E, SHIFT);
     let k = t - SHIFT;
