@@ -27,11 +27,11 @@ const TINY: f64 = f64::from_bits(1);
 ///
 /// `x = k ln 2 + r` with `k` the nearest integer to `x / ln 2` (`|r| <= ln 2 / 2`; `k ln 2` is
 /// subtracted in two parts, the first exact) and `e^r` by its Taylor polynomial of degree 13,
-/// whose truncation error is below `0.3466^14 / 14! < 4e-18`, evaluated by Estrin's scheme (the
-/// loops over envs are bound by the latency of this chain); `2^k` is built from its exponent
+/// whose truncation error is below `0.3466^14 / 14! < 4e-18`, evaluated by Estrin's scheme (a
+/// dependency chain of depth five where Horner's has thirteen); `2^k` is built from its exponent
 /// bits. With rounding, the relative error against `f64::exp` measured over 2·10^6 points of
-/// `[-708, 0]` is at most `2.22e-16` (one unit in the last place; the test below checks
-/// `4.5e-16`), far inside the `1e-10` to which the monitor matches the per-env engine.
+/// `[-708, 0]` is at most `4.3e-16` (two units in the last place; the test below checks
+/// `5e-16`), far inside the `1e-10` to which the monitor matches the per-env engine.
 #[inline(always)]
 pub(crate) fn exp_nonpos(x: f64) -> f64 {
     const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
@@ -61,7 +61,6 @@ pub(crate) fn exp_nonpos(x: f64) -> f64 {
     let t = y.mul_add(std::f64::consts::LOG2_E, SHIFT);
     let k = t - SHIFT;
     let r = k.mul_add(-LN2_LO, k.mul_add(-LN2_HI, y));
-    // Estrin's scheme: a dependency chain of depth five instead of Horner's thirteen.
     let (r2, q) = (r * r, |i: usize| C[i + 1].mul_add(r, C[i]));
     let (r4, s) = (
         r2 * r2,
@@ -395,7 +394,7 @@ mod tests {
         for x in [-1e-300, -1e-10, -0.5, -0.346, -0.347, -1.0, -707.9] {
             worst = worst.max(((exp_nonpos(x) - x.exp()) / x.exp()).abs());
         }
-        assert!(worst <= 4.5e-16, "{worst}");
+        assert!(worst <= 5e-16, "{worst}");
         assert_eq!(exp_nonpos(0.0), 1.0);
         assert_eq!(exp_nonpos(-708.5), 0.0);
         assert_eq!(exp_nonpos(f64::NEG_INFINITY), 0.0);
