@@ -341,10 +341,11 @@ def register(subparsers: Any) -> None:
     ppo.add_argument("--target-kl", type=float, default=0.1, help="(0.1; 0 disables)")
     ppo.add_argument("--update-epochs", type=int, default=8)
     ppo.add_argument("--num-minibatches", type=int, default=32)
-    ppo.add_argument("--bootstrap-at-done", choices=("truncated", "always"), default="truncated",
-                     help="bootstrap V(final_observation) for truncated episodes only "
-                     "(truncated), or also after success terminations as ManiSkill's baseline "
-                     "(always)")
+    ppo.add_argument("--bootstrap-at-done", choices=("always", "truncated"), default="always",
+                     help="bootstrap V(final_observation) after every ended episode, success "
+                     "terminations too, as ManiSkill's PPO baseline (always; with a success "
+                     "termination and a positive dense reward, `truncated` teaches the policy "
+                     "to avoid success: docs/MANISKILL_PPO.md), or after time limits only")
     _add_eval_options(train)
     train.set_defaults(func=lambda a: _run("train", a, _train))
 

@@ -3,9 +3,10 @@
 One update collects ``num_envs x num_steps`` transitions (the paper's per-update batch: 2048 x 20
 for PushCube, 1024 x 50 for the others) and runs :func:`video2stl.maniskill.ppo.ppo_update`;
 ``total_steps // (num_envs * num_steps)`` updates are run, as ManiSkill's baseline counts them.
-The envs auto-reset done episodes on the same step (partial resets); a truncated episode is
-bootstrapped from the value of its pre-reset ``final_observation``, a terminated one is not
-(``bootstrap_at_done="always"`` bootstraps both, as ManiSkill's baseline does).
+The envs auto-reset done episodes on the same step (partial resets); by default every ended
+episode, truncated or terminated by success, is bootstrapped from the value of its pre-reset
+``final_observation``, as ManiSkill's PPO baseline (which the paper trains with) does
+(``bootstrap_at_done="truncated"`` bootstraps only time-limit truncations).
 
 A run lives in one directory: ``checkpoint.pt`` (written atomically after every update),
 ``progress.csv`` and TensorBoard events under ``tb/`` (one row / one set of scalars per update),
@@ -83,7 +84,7 @@ class TrainConfig:
     num_workers: int = 1
     bank_path: str | None = None
     method: str = "native"
-    bootstrap_at_done: str = "truncated"
+    bootstrap_at_done: str = "always"
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
     def __post_init__(self) -> None:
