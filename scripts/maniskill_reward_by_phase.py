@@ -1,0 +1,79 @@
+"""Per-step STL reward of a grounded ManiSkill bank over the phases of its expert episodes.
+
+Where a policy can earn the most per step decides what PPO learns when every episode end is
+bootstrapped (docs/MANISKILL_PPO.md): a policy that reaches success and stays there keeps the
+reward of the success states. This script evaluates the two-timescale reward (paper Sec. 4.6,
+eq. 6; ``video2stl.reward.evaluate_reward``) on every trajectory of a dataset and reports the
+mean local term, progress term and total reward per step for three phases:
+
+* ``start``: the first ``--start-steps`` steps of every episode;
+* ``success``: every step of a successful episode where the simulator's ``task_success`` is 1;
+* ``failed``: the steps of failed episodes from ``--start-steps`` on.
+
+Usage::
+
+    python scripts/maniskill_reward_by_phase.py results/maniskill/pushcube/grounded_bank.json \
+        results/maniskill/pushcube/experts.h5
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from video2stl.datasets import TrajectorySet
+from video2stl.grounding.artifact import GroundedBank
+from video2stl.reward import EpisodeReward, evaluate_reward
+
+
+def _phase_masks(
+    trajectories: TrajectorySet, start_steps: int
+) -> dict[str, list[np.ndarray]]:
+    masks: dict[str, list[np.ndarray]] = {"start": [], "success": [], "failed": []}
+    for trajectory in trajectories.trajectories:
+        steps = np.arange(trajectory.length)
+        masks["start"].append(steps < start_steps)
+        if "task_success" not in trajectory.signals:
+            raise SystemExit("the dataset has no `task_success` signal: the success phase "
+                             "cannot be found")
+        success = np.asarray(trajectory.signals["task_success"]) > 0.5
+        masks["success"].append(success if trajectory.success else np.zeros_like(success))
+        masks["failed"].append(steps >= start_steps if not trajectory.success
+                               else np.zeros(trajectory.length, dtype=bool))
+    return masks
+
+
+def _mean(rewards: Sequence[EpisodeReward], masks: Sequence[np.ndarray], field: str) -> float:
+    values = [getattr(r, field)[m] for r, m in zip(rewards, masks)]
+    pooled = np.concatenate(values)
+    return float(pooled.mean()) if pooled.size else float("nan")
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("bank", help="grounded bank with its reward (`video2stl filter`)")
+    parser.add_argument("dataset", help="trajectories (HDF5, video2stl-trajectories format)")
+    parser.add_argument("--start-steps", type=int, default=5)
+    args = parser.parse_args(argv)
+    with open(args.bank, encoding="utf-8") as handle:
+        bank = GroundedBank.model_validate_json(handle.read())
+    trajectories = TrajectorySet.load(args.dataset)
+    rewards = evaluate_reward(bank, trajectories.trajectories)
+    masks = _phase_masks(trajectories, args.start_steps)
+    print(f"{args.bank} on {args.dataset}: {sum(t.success for t in trajectories.trajectories)} "
+          f"successful, {sum(not t.success for t in trajectories.trajectories)} failed episodes")
+    print("| phase | steps | local | progress | reward |")
+    print("|---|---|---|---|---|")
+    for phase, phase_masks in masks.items():
+        count = int(sum(m.sum() for m in phase_masks))
+        cells = " | ".join(f"{_mean(rewards, phase_masks, f):+.3f}"
+                           for f in ("local", "progress", "reward"))
+        print(f"| {phase} | {count} | {cells} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
