@@ -12,12 +12,14 @@ from video2stl.maniskill.results import REQUIRED, collect_rows, results_table
 
 
 def write_result(path: Path, method: str, seed: int, once: float, end: float,
-                 steps: int = 2_000_000) -> None:
+                 steps: int = 2_000_000, reward_mode: str | None = None) -> None:
     record = {"task": "PushCube-v1", "method": method, "env_steps_trained": steps, "seed": seed,
               "episodes": 128, "success_once": {"mean": once, "std": 0.25},
               "success_at_end": {"mean": end, "std": 0.5}, "wall_seconds": {"train": 1.0},
               "machine": "test", "git_commit": "0" * 40, "command": "video2stl maniskill train"}
     assert all(k in record for k in REQUIRED)
+    if reward_mode is not None:
+        record["reward_mode"] = reward_mode
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(record))
 
@@ -41,6 +43,17 @@ def test_rows_average_over_seeds_and_keep_budgets_apart(tmp_path: Path) -> None:
     assert "| pushcube | pushcube | 2,000,000 | 1,2 | 80.0 ± 10.0 | 70.0 ± 10.0 | 95 / 93 |" in table
     assert "| pushcube | native | 2,000,000 | 1 | 50.0 (± 25.0 ep) | 25.0 (± 50.0 ep) | 100 / 84 |" \
         in table
+
+
+def test_the_paper_figures_follow_the_reward_mode_not_the_method_name(tmp_path: Path) -> None:
+    write_result(tmp_path / "pushcube" / "native_ablation.json", "native_ablation", 1, 0.0, 0.0,
+                 reward_mode="native")
+    write_result(tmp_path / "pushcube" / "mixed.json", "mixed", 1, 0.5, 0.5,
+                 reward_mode="stl+native")
+    table = results_table(collect_rows(tmp_path))
+    assert "| pushcube | native_ablation | 2,000,000 | 1 | 0.0 (± 25.0 ep) | 0.0 (± 50.0 ep) " \
+        "| 100 / 84 |" in table
+    assert "| pushcube | mixed | 2,000,000 | 1 | 50.0 (± 25.0 ep) | 50.0 (± 50.0 ep) |  |" in table
 
 
 def test_the_same_seed_twice_is_an_error_naming_both_files(tmp_path: Path) -> None:

@@ -98,6 +98,7 @@ class ResultRow:
 
     task: str
     method: str
+    reward_mode: str
     env_steps: int
     seeds: tuple[int, ...]
     once: tuple[float, ...]
@@ -117,22 +118,24 @@ class ResultRow:
 def collect_rows(root: Path = RESULTS_ROOT) -> list[ResultRow]:
     """Every results JSON under ``root`` (at any depth: other seeds or budgets live in
     sub-folders), grouped by task, method and env steps trained."""
-    groups: dict[tuple[str, str, int], list[tuple[Path, dict[str, Any]]]] = {}
+    groups: dict[tuple[str, str, str, int], list[tuple[Path, dict[str, Any]]]] = {}
     for path in sorted(root.rglob("*.json")):
         data = json.loads(path.read_text())
         if not isinstance(data, dict) or any(k not in data for k in REQUIRED):
             continue
-        key = (task_spec(data["task"]).bank, str(data["method"]), int(data["env_steps_trained"]))
+        method = str(data["method"])
+        mode = str(data.get("reward_mode") or ("native" if method == "native" else "stl"))
+        key = (task_spec(data["task"]).bank, method, mode, int(data["env_steps_trained"]))
         groups.setdefault(key, []).append((path, data))
     rows = []
-    for (task, method, steps), entries in sorted(groups.items()):
+    for (task, method, mode, steps), entries in sorted(groups.items()):
         seeds = [int(d["seed"]) for _, d in entries]
         if len(set(seeds)) != len(seeds):
             where = ", ".join(str(p) for p, _ in entries)
             raise ValueError(f"{task} {method} at {steps} env steps: one seed twice ({where})")
         first = entries[0][1]
         rows.append(ResultRow(
-            task, method, steps, tuple(seeds),
+            task, method, mode, steps, tuple(seeds),
             tuple(float(d["success_once"]["mean"]) for _, d in entries),
             tuple(float(d["success_at_end"]["mean"]) for _, d in entries),
             (float(first["success_once"]["std"]), float(first["success_at_end"]["std"])),
@@ -141,12 +144,13 @@ def collect_rows(root: Path = RESULTS_ROOT) -> list[ResultRow]:
 
 
 def results_table(rows: list[ResultRow]) -> str:
-    """A Markdown table of ``rows`` with the paper's figures of the same task and reward kind
-    (``native`` or Video2STL) beside each."""
+    """A Markdown table of ``rows`` with the paper's figures of the same task and reward beside
+    each: ManiSkill's dense reward (``reward_mode`` ``native``, whatever the method's name) or
+    Video2STL (``stl``); the paper has no figure for ``stl+native``."""
     lines = ["| task | method | env steps | seeds | success-once % | success-at-end % | "
              "paper once / end % | files |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        kind = "native" if r.method == "native" else "video2stl"
+        kind = {"native": "native", "stl": "video2stl"}.get(r.reward_mode, "")
         paper = PAPER_SUCCESS.get(r.task, {}).get(kind)
         cited = f"{paper[0]:.0f} / {paper[1]:.0f}" if paper else ""
         seeds = ",".join(str(s) for s in r.seeds)
