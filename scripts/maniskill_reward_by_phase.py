@@ -47,7 +47,7 @@ def _phase_masks(
 
 
 def _mean(rewards: Sequence[EpisodeReward], masks: Sequence[np.ndarray], field: str) -> float:
-    values = [getattr(r, field)[m] for r, m in zip(rewards, masks)]
+    values = [getattr(r, field)[m] for r, m in zip(rewards, masks, strict=True)]
     pooled = np.concatenate(values)
     return float(pooled.mean()) if pooled.size else float("nan")
 
