@@ -58,8 +58,7 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("dataset", help="trajectories (HDF5, video2stl-trajectories format)")
     parser.add_argument("--start-steps", type=int, default=5)
     args = parser.parse_args(argv)
-    with open(args.bank, encoding="utf-8") as handle:
-        bank = GroundedBank.model_validate_json(handle.read())
+    bank = GroundedBank.load(args.bank)
     trajectories = TrajectorySet.load(args.dataset)
     rewards = evaluate_reward(bank, trajectories.trajectories)
     masks = _phase_masks(trajectories, args.start_steps)
