@@ -25,6 +25,7 @@ monitor, and ``r = lambda_L r_local + lambda_P r_progress`` (eq. 6). So
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -231,6 +232,12 @@ class TwoTimescaleReward:
     ready margins ``[B, P]`` (columns :attr:`predicates`) with :meth:`step_margins`; call
     :meth:`reset` with a bool mask when environments start new episodes.
     ``lambda_L`` / ``lambda_P`` default to the values recorded in the artifact.
+
+    With ``keep_history=True`` the margins of every env's current episode are kept (``[B, P]``
+    per step back to the oldest episode start), so :meth:`state` can be saved in a checkpoint
+    and :meth:`load_state` continues exactly: it replays each env's episode through fresh
+    monitors, every env reset where its episode began. Episodes must end for that memory to
+    stay bounded (ManiSkill's time limits ensure it).
     """
 
     def __init__(
@@ -239,6 +246,8 @@ class TwoTimescaleReward:
         num_envs: int,
         lambda_L: float | None = None,
         lambda_P: float | None = None,
+        *,
+        keep_history: bool = False,
     ) -> None:
         if grounded.reward is None:
             raise GroundingError("the bank has no reward definition yet (run build_reward or "
@@ -265,6 +274,8 @@ class TwoTimescaleReward:
         self._prefix = None if spec.backbone is None else v2s.PrefixMonitor.from_formula(
             grounded_formula(grounded.formula(spec.backbone)), num_envs=self.num_envs,
             predicates=model.predicates)
+        self._history: deque[FloatArray] | None = deque() if keep_history else None
+        self._age = np.zeros(self.num_envs, dtype=np.int64)
 
     @property
     def num_envs(self) -> int:
@@ -294,6 +305,9 @@ class TwoTimescaleReward:
             progress = np.asarray(self._prefix.step(array), dtype=np.float64)
             stage = np.asarray(self._prefix.stage, dtype=np.int64)
         reward = self.lambda_L * local + self.lambda_P * progress
+        self._age += 1
+        if self._history is not None:
+            self._history.append(array.copy())
         return RewardStep(reward=reward, local=local, progress=progress, robustness=robustness,
                           stage=stage)
 
@@ -301,9 +315,64 @@ class TwoTimescaleReward:
         """Start new episodes in the selected environments (bool ``[B]``; all when None)."""
         chosen = self._stream.mask(mask)
         self._stream.reset(chosen)
+        self._reset_monitors(chosen)
+        self._age[chosen] = 0
+        if self._history is not None:
+            while len(self._history) > int(self._age.max()):
+                self._history.popleft()
+
+    def _reset_monitors(self, chosen: npt.NDArray[np.bool_]) -> None:
         self._monitor.reset(chosen)
         if self._prefix is not None:
             self._prefix.reset(chosen)
+
+    def state(self) -> dict[str, object]:
+        """Everything the next step depends on, as plain arrays (for a checkpoint): the frame
+        state of the margins, each env's steps since its reset (``age [B]``) and the margins
+        ``[L, B, P]`` of the last ``L = max(age)`` steps. Needs ``keep_history=True``."""
+        if self._history is None:
+            raise GroundingError("TwoTimescaleReward.state() needs keep_history=True")
+        margins = (np.stack(list(self._history)) if self._history else
+                   np.zeros((0, self.num_envs, len(self.predicates))))
+        return {"predicates": list(self.predicates), "local": list(self.local_ids),
+                "backbone": self.backbone_id, "frames": self._stream.state(),
+                "age": self._age.copy(), "margins": margins}
+
+    def load_state(self, state: Mapping[str, object]) -> None:
+        """Continue from :meth:`state` of a reward over the same bank and ``num_envs``: the
+        monitors are rebuilt by replaying every env's episode from its start."""
+        if self._history is None:
+            raise GroundingError("TwoTimescaleReward.load_state() needs keep_history=True")
+        for key, mine in (("predicates", list(self.predicates)), ("local", self.local_ids),
+                          ("backbone", self.backbone_id)):
+            theirs = state[key]
+            if (list(theirs) if isinstance(theirs, Sequence) and not isinstance(theirs, str)
+                    else theirs) != mine:
+                raise GroundingError(f"reward state {key!r} is {theirs!r}, this reward has "
+                                     f"{mine!r}: it was saved for another bank")
+        age = np.asarray(state["age"])
+        margins = np.asarray(state["margins"], dtype=np.float64)
+        width = len(self.predicates)
+        if age.shape != (self.num_envs,) or not np.issubdtype(age.dtype, np.integer):
+            raise GroundingError(f"reward state 'age' must be integers of shape "
+                                 f"({self.num_envs},), got {age.dtype} {age.shape}")
+        steps = int(age.max())
+        if margins.shape != (steps, self.num_envs, width) or age.min() < 0:
+            raise GroundingError(f"reward state 'margins' must have shape ({steps}, "
+                                 f"{self.num_envs}, {width}) (max age, num_envs, predicates), "
+                                 f"got {margins.shape}")
+        self._reset_monitors(np.ones(self.num_envs, dtype=np.bool_))
+        for k in range(steps):
+            starting = age == steps - k
+            if k > 0 and starting.any():
+                self._reset_monitors(starting)
+            self._monitor.push(np.ascontiguousarray(margins[k]))
+            if self._prefix is not None:
+                self._prefix.step(np.ascontiguousarray(margins[k]))
+        self._reset_monitors(age == 0)
+        self._stream.load_state(state["frames"])  # type: ignore[arg-type]
+        self._age = age.astype(np.int64)
+        self._history = deque(margins[k].copy() for k in range(steps))
 
 
 @dataclass(frozen=True)

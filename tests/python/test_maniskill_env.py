@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import io
 import math
 import sys
 from collections.abc import Iterator
@@ -432,3 +433,61 @@ def test_ignored_terminations_run_episodes_to_full_length(pusher_module: ModuleT
         assert final["elapsed_steps"].tolist() == [40, 40]
         torch.testing.assert_close(final["episode"]["success_once"], ever)
         torch.testing.assert_close(final["episode"]["success_at_end"], final["success"])
+
+
+def _roundtrip(state: dict[str, Any]) -> dict[str, Any]:
+    """``state`` as a checkpoint file gives it back."""
+    handle = io.BytesIO()
+    torch.save(state, handle)
+    handle.seek(0)
+    loaded: dict[str, Any] = torch.load(handle, weights_only=False)
+    return loaded
+
+
+def test_saved_state_continues_episodes_across_auto_resets(grounded: GroundedBank) -> None:
+    """A wrapper restored from get_state on a fresh env (other worker count) goes on mid-episode:
+    the same observations, rewards, dones, stages and the next episodes' seeds."""
+
+    def make(workers: int) -> STLRewardWrapper:
+        env = CpuVectorEnv("PushCube-v1", num_envs=3, num_workers=workers, seed=4,
+                           control_mode="pd_ee_delta_pos", max_episode_steps=7, grasp_flag=False)
+        return STLRewardWrapper(env, grounded, "stl+native")
+
+    rng = np.random.default_rng(9)
+    actions = torch.from_numpy(rng.uniform(-1, 1, (14, 3, 4)).astype(np.float32))
+    first, second = make(1), make(2)
+    try:
+        first.reset(seed=21)
+        for t in range(5):
+            first.step(actions[t])
+        state = _roundtrip(first.get_state())
+        assert [row["elapsed_steps"] for row in state["env"]["envs"]] == [5, 5, 5]
+        assert state["reward"]["age"].tolist() == [5, 5, 5]
+        second.reset(seed=99)
+        second.step(actions[0])
+        second.set_state(state)
+        resets = 0
+        for t in range(5, 14):
+            want, got = first.step(actions[t]), second.step(actions[t])
+            for index in (0, 1):  # obs, reward
+                torch.testing.assert_close(got[index], want[index], rtol=1e-4, atol=1e-4)
+            for index in (2, 3):  # terminated, truncated
+                assert torch.equal(got[index], want[index])
+            assert torch.equal(got[4]["stl"]["stage"], want[4]["stl"]["stage"])
+            torch.testing.assert_close(got[4]["episode"]["return"], want[4]["episode"]["return"],
+                                       rtol=1e-4, atol=1e-4)
+            if "_final_info" in want[4]:
+                resets += 1
+                # the new episode starts from the same seeded reset state in both
+                torch.testing.assert_close(got[0], want[0], rtol=0, atol=0)
+        assert resets == 2
+        with pytest.raises(ValueError, match="saved with reward_mode 'stl\\+native'"):
+            STLRewardWrapper(second.env, grounded, "stl").set_state(state)
+    finally:
+        first.close()
+        second.close()
+    with CpuVectorEnv("PushCube-v1", num_envs=3, num_workers=1, seed=4, max_episode_steps=7,
+                      control_mode="pd_joint_delta_pos", grasp_flag=False) as other:
+        other.reset()
+        with pytest.raises(ValueError, match="'control_mode': 'pd_ee_delta_pos'"):
+            other.set_state(state["env"])

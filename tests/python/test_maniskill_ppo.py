@@ -174,6 +174,7 @@ def test_resumed_trainer_computes_the_same_next_update(tmp_path: Path) -> None:
         first.updates_done = 1
         saved = _snapshot(first)
         obs_before = first.obs.clone()
+        first_episodes = copy.deepcopy(first.episodes)
         first.collect()
         rollout = copy.deepcopy(first.buffer)
         obs_after = first.obs.clone()
@@ -184,14 +185,17 @@ def test_resumed_trainer_computes_the_same_next_update(tmp_path: Path) -> None:
         second.load_state_dict(saved)
         assert (second.global_step, second.updates_done) == (32, 1)
         assert torch.equal(second.action_generator.get_state(), saved["action_generator"])
-        if second.env_state_restored:
-            assert torch.equal(second.obs, obs_before)
-            second.collect()
-        else:
-            # The env restarted its episodes (it keeps no simulator state for a checkpoint):
-            # the learner must still take the very same step on the same rollout.
-            second.buffer = rollout
-            second.obs = obs_after
+        # The simulator state came back: the envs go on mid-episode and give the same rollout,
+        # up to PhysX's float32 rounding after a state is set (no contact cache is restored).
+        assert second.env_state_restored and torch.equal(second.obs, obs_before)
+        assert torch.equal(second.episodes.returns, first_episodes.returns)
+        second.collect()
+        for name in ("obs", "actions", "rewards", "dones", "bootstrap", "values"):
+            torch.testing.assert_close(getattr(second.buffer, name), getattr(rollout, name),
+                                       rtol=1e-4, atol=1e-4, msg=name)
+        torch.testing.assert_close(second.obs, obs_after, rtol=1e-4, atol=1e-4)
+        # On the very same rollout the learner takes the very same step.
+        second.buffer, second.obs = rollout, obs_after
         second.update()
         for got, want in zip(_parameters(second.agent), expected, strict=True):
             assert torch.equal(got, want)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from test_grounding_synthetic import pushcube_like, trot_like
@@ -108,6 +110,69 @@ def test_reset_clears_the_state_of_the_chosen_env_only(rewarded: GroundedBank) -
         for key in ("reward", "local", "progress", "robustness", "stage"):
             np.testing.assert_allclose(getattr(step, key)[1], getattr(reference[t], key)[0])
             np.testing.assert_allclose(getattr(step, key)[0], getattr(reference[30 + t], key)[0])
+
+
+def _rows(data: TrajectorySet, plan: list[tuple[int, int]]) -> dict[str, np.ndarray]:
+    """One batched signal row: env ``e`` shows step ``t`` of trajectory ``i`` for ``(i, t)``."""
+    names = data.trajectories[0].signals
+    return {n: np.stack([data.trajectories[i].signals[n][t] for i, t in plan]) for n in names}
+
+
+def test_saved_state_continues_exactly_after_staggered_resets(rewarded: GroundedBank,
+                                                              data: TrajectorySet) -> None:
+    envs = 3
+    length = min(len(t.signals["object_pos"]) for t in data.trajectories)
+    # env e restarts every `period[e]` steps on the next trajectory; env 2 never restarts
+    period, episode, clock = [7, 11, length], [0, 1, 2], [0, 0, 0]
+
+    def advance(reward: TwoTimescaleReward) -> list[tuple[int, int]]:
+        plan = [(episode[e] % len(data.trajectories), clock[e]) for e in range(envs)]
+        done = np.array([clock[e] + 1 == period[e] for e in range(envs)])
+        for e in range(envs):
+            clock[e], episode[e] = (0, episode[e] + 3) if done[e] else (clock[e] + 1, episode[e])
+        return plan
+
+    first = TwoTimescaleReward(rewarded, num_envs=envs, keep_history=True)
+    for _ in range(17):
+        plan = advance(first)
+        first.step(_rows(data, plan))
+        first.reset(np.array([c == 0 for c in clock]))
+    saved = copy.deepcopy(first.state())
+    assert saved["margins"].shape == (int(saved["age"].max()), envs, len(first.predicates))
+    assert saved["age"].tolist() == [17 % 7, 17 % 11, 17]
+    second = TwoTimescaleReward(rewarded, num_envs=envs, keep_history=True)
+    second.step(_rows(data, [(5, 3)] * envs))  # state from elsewhere is replaced entirely
+    second.load_state(saved)
+    for _ in range(12):
+        plan = advance(first)
+        a, b = first.step(_rows(data, plan)), second.step(_rows(data, plan))
+        for key in ("reward", "local", "progress", "robustness", "stage"):
+            np.testing.assert_allclose(getattr(b, key), getattr(a, key), rtol=0, atol=1e-12)
+        mask = np.array([c == 0 for c in clock])
+        first.reset(mask)
+        second.reset(mask)
+    assert len(second.state()["margins"]) == 29  # env 2's whole episode, no more
+
+
+def test_reward_state_errors(rewarded: GroundedBank, filtered: GroundedBank,
+                             data: TrajectorySet) -> None:
+    plain = TwoTimescaleReward(rewarded, num_envs=2)
+    with pytest.raises(GroundingError, match="keep_history=True"):
+        plain.state()
+    kept = TwoTimescaleReward(rewarded, num_envs=2, keep_history=True)
+    kept.step(_rows(data, [(0, 0), (1, 0)]))
+    state = kept.state()
+    with pytest.raises(GroundingError, match=r"'margins' must have shape \(1, 2,"):
+        kept.load_state({**state, "margins": state["margins"][:, :1]})
+    with pytest.raises(GroundingError, match="'age' must be integers of shape"):
+        kept.load_state({**state, "age": np.array([1.0, 1.0])})
+    with pytest.raises(GroundingError, match="frame state 'fresh'"):
+        kept.load_state({**state, "frames": {**state["frames"], "fresh": np.zeros(3, bool)}})
+    other = build_reward(filtered, data, horizon_rule="smallest")
+    assert other.reward is not None and rewarded.reward is not None
+    assert other.reward.local != rewarded.reward.local
+    with pytest.raises(GroundingError, match="'local' is .* saved for another bank"):
+        TwoTimescaleReward(other, num_envs=2, keep_history=True).load_state(state)
 
 
 def test_local_robustness_is_the_kernels_rolling_smooth_robustness(

@@ -104,6 +104,44 @@ class FrameStream:
             )
         return array
 
+    def state(self) -> dict[str, object]:
+        """A copy of what the next :meth:`push` reads: each env's first and previous samples of
+        the current episode and which envs start a new one (for checkpoints)."""
+        return {
+            "first": {name: a.copy() for name, a in self._first.items()},
+            "previous": {name: a.copy() for name, a in self._previous.items()},
+            "fresh": self._fresh.copy(),
+        }
+
+    def load_state(self, state: Mapping[str, object]) -> None:
+        """Continue from a :meth:`state` of a stream with the same ``num_envs``."""
+        fresh = np.asarray(state["fresh"])
+        if fresh.dtype != np.bool_ or fresh.shape != (self.num_envs,):
+            raise GroundingError(
+                f"frame state 'fresh' must be a bool array of shape ({self.num_envs},), "
+                f"got dtype {fresh.dtype} shape {fresh.shape}"
+            )
+        views: dict[str, dict[str, FloatArray]] = {}
+        for key in ("first", "previous"):
+            given = state[key]
+            if not isinstance(given, Mapping):
+                raise GroundingError(f"frame state {key!r} must map signal names to arrays")
+            views[key] = {}
+            for name, value in given.items():
+                array = np.array(value, dtype=np.float64)
+                if array.ndim < 1 or array.shape[0] != self.num_envs:
+                    raise GroundingError(
+                        f"frame state {key}[{name!r}] must have a leading env axis of "
+                        f"{self.num_envs}, got shape {array.shape}"
+                    )
+                views[key][name] = array
+        if set(views["first"]) != set(views["previous"]):
+            raise GroundingError(
+                f"frame state signals differ: first {sorted(views['first'])}, "
+                f"previous {sorted(views['previous'])}"
+            )
+        self._first, self._previous, self._fresh = views["first"], views["previous"], fresh.copy()
+
     def push(self, signals: Mapping[str, npt.ArrayLike]) -> SignalFrame:
         current: dict[str, FloatArray] = {}
         for name, value in signals.items():

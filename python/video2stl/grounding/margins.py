@@ -89,5 +89,12 @@ class MarginStream:
     def reset(self, mask: npt.ArrayLike | None = None) -> None:
         self._frames.reset(mask)
 
+    def state(self) -> dict[str, object]:
+        """The frame state the next push reads (:meth:`FrameStream.state`)."""
+        return self._frames.state()
+
+    def load_state(self, state: Mapping[str, object]) -> None:
+        self._frames.load_state(state)
+
     def mask(self, mask: npt.ArrayLike | None) -> npt.NDArray[np.bool_]:
         return self._frames.mask(mask)

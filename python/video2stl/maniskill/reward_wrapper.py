@@ -113,7 +113,8 @@ class STLRewardWrapper:
         self.num_envs = int(env.num_envs)
         self.reward_mode = reward_mode
         self.reward = None if grounded is None else TwoTimescaleReward(
-            grounded, self.num_envs, lambda_L=lambda_local, lambda_P=lambda_progress)
+            grounded, self.num_envs, lambda_L=lambda_local, lambda_P=lambda_progress,
+            keep_history=True)
         self.formulas: list[str] = [] if self.reward is None else list(self.reward.local_ids)
         self.stl_seconds = 0.0
         self.stl_steps = 0
@@ -159,6 +160,30 @@ class STLRewardWrapper:
         if self.reward_mode == "stl+native":
             return obs, native_tensor + stl, terminated, truncated, info
         return obs, native, terminated, truncated, info
+
+    def get_state(self) -> dict[str, Any]:
+        """The env's state (its ``get_state``) and the monitors' (:meth:`TwoTimescaleReward.state`),
+        for a checkpoint from which training continues mid-episode."""
+        get_state = getattr(self.env, "get_state", None)
+        if not callable(get_state):
+            raise AttributeError(f"{type(self.env).__name__} has no get_state: its simulator "
+                                 f"state cannot be saved")
+        return {"reward_mode": self.reward_mode, "env": get_state(),
+                "reward": None if self.reward is None else self.reward.state()}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Continue from :meth:`get_state` of a wrapper with the same reward mode and bank."""
+        if state["reward_mode"] != self.reward_mode:
+            raise ValueError(f"the state was saved with reward_mode {state['reward_mode']!r}, "
+                             f"this wrapper has {self.reward_mode!r}")
+        if (state["reward"] is None) != (self.reward is None):
+            raise ValueError("the state and this wrapper differ in having a grounded bank")
+        set_state = getattr(self.env, "set_state", None)
+        if not callable(set_state):
+            raise AttributeError(f"{type(self.env).__name__} has no set_state")
+        if self.reward is not None:
+            self.reward.load_state(state["reward"])
+        set_state(state["env"])
 
     def _info(self, scored: RewardStep, device: torch.device) -> dict[str, Any]:
         def tensor(array: npt.ArrayLike, dtype: torch.dtype = torch.float32) -> torch.Tensor:

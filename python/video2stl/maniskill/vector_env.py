@@ -178,9 +178,47 @@ class _WorkerEnvs:
         batch["extras"] = self._stack(extras) if extras[0] else {}
         return batch
 
+    def get_state(self) -> list[dict[str, Any]]:
+        """Per env: the simulator state (ManiSkill's ``get_state_dict``: actor and articulation
+        states, the controller's where it has one), the step count and the episode number."""
+        rows = []
+        for env, episode in zip(self.envs, self.episodes, strict=True):
+            base = env.unwrapped
+            rows.append({"sim": _tree(base.get_state_dict(), _host),
+                         "elapsed_steps": int(_host(base.elapsed_steps).reshape(-1)[0]),
+                         "episode": episode})
+        return rows
+
+    def set_state(self, base_seed: int, rows: Sequence[Mapping[str, Any]]) -> None:
+        if len(rows) != len(self.envs):
+            raise ValueError(f"a worker with {len(self.envs)} envs got {len(rows)} env states")
+        for j, (env, row) in enumerate(zip(self.envs, rows, strict=True)):
+            base = env.unwrapped
+            sim = _tree(row["sim"], torch.as_tensor)
+            own = base.get_state_dict()
+            for kind in ("actors", "articulations"):
+                if set(sim.get(kind, {})) != set(own.get(kind, {})):
+                    raise ValueError(f"env {self.indices[j]}: saved {kind} "
+                                     f"{sorted(sim.get(kind, {}))} differ from this env's "
+                                     f"{sorted(own.get(kind, {}))}")
+            base.set_state_dict(sim)
+            if "controller" in sim:
+                base.agent.set_controller_state(sim["controller"])
+            # ManiSkill keeps the step count only in this tensor (its TimeLimitWrapper reads it)
+            base._elapsed_steps[:] = int(row["elapsed_steps"])
+            self.episodes[j] = int(row["episode"])
+        self.base_seed = base_seed
+
     def close(self) -> None:
         for env in self.envs:
             env.close()
+
+
+def _tree(value: Any, leaf: Any) -> Any:
+    """``value``'s nested dicts with ``leaf`` applied to every other entry."""
+    if isinstance(value, Mapping):
+        return {key: _tree(item, leaf) for key, item in value.items()}
+    return leaf(value)
 
 
 def _worker_main(connection: Connection, config: EnvConfig, env_indices: list[int]) -> None:
@@ -196,6 +234,11 @@ def _worker_main(connection: Connection, config: EnvConfig, env_indices: list[in
                 connection.send(("ok", envs.reset(payload)))
             elif command == "step":
                 connection.send(("ok", envs.step(payload)))
+            elif command == "get_state":
+                connection.send(("ok", envs.get_state()))
+            elif command == "set_state":
+                envs.set_state(*payload)
+                connection.send(("ok", None))
             elif command == "close":
                 break
             else:
@@ -244,6 +287,10 @@ class CpuVectorEnv:
     ``info["reset_stl_signals"]`` the state each ``obs`` row shows. ``info["episode"]`` holds
     ManiSkill's episode metrics (return, length, success_once, success_at_end when terminations
     are ignored) up to this step.
+
+    :meth:`get_state` / :meth:`set_state` save and restore every env mid-episode (simulator
+    state, step count, episode number and metrics) for training checkpoints; a restored env may
+    have another number of workers.
     """
 
     def __init__(
@@ -302,6 +349,7 @@ class CpuVectorEnv:
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self.metadata = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
         self._started = False
+        self._base_seed = self._seed
         self._returns = torch.zeros(num_envs, dtype=torch.float32)
         self._lengths = torch.zeros(num_envs, dtype=torch.int32)
         self._success_once = torch.zeros(num_envs, dtype=torch.bool)
@@ -338,6 +386,8 @@ class CpuVectorEnv:
         if base is None and not self._started:
             base = self._seed
         self._started = True
+        if base is not None:
+            self._base_seed = base
         for connection in self._connections:
             connection.send(("reset", base))
         batches = self._gather()
@@ -414,6 +464,42 @@ class CpuVectorEnv:
             self._success_once[cpu_done] = False
         return obs, reward, terminated, truncated, info
 
+    def get_state(self) -> dict[str, Any]:
+        """Everything the next :meth:`step` depends on, as plain numpy arrays and numbers (for a
+        checkpoint): per env the simulator state, step count and episode number (so later
+        episodes get the same seeds), the base seed, and the episode metrics so far."""
+        self._check_open()
+        if not self._started:
+            raise RuntimeError("call reset() before get_state()")
+        for connection in self._connections:
+            connection.send(("get_state", None))
+        envs = [row for rows in self._gather() for row in rows]
+        return {"config": _config_key(self.config), "num_envs": self.num_envs,
+                "base_seed": self._base_seed, "envs": envs,
+                "returns": self._returns.numpy().copy(), "lengths": self._lengths.numpy().copy(),
+                "success_once": self._success_once.numpy().copy()}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Continue from :meth:`get_state` of an env of the same task, size and settings (the
+        number of workers may differ). The caller keeps the observations it last got."""
+        self._check_open()
+        if state["config"] != _config_key(self.config) or state["num_envs"] != self.num_envs:
+            raise ValueError(f"the env state was saved for {state['num_envs']} envs with "
+                             f"{state['config']}, this env has {self.num_envs} with "
+                             f"{_config_key(self.config)}")
+        envs = list(state["envs"])
+        if len(envs) != self.num_envs:
+            raise ValueError(f"the env state holds {len(envs)} envs, expected {self.num_envs}")
+        base_seed = _check_seed(int(state["base_seed"]))
+        blocks = _split(self.num_envs, self.num_workers)
+        for connection, block in zip(self._connections, blocks, strict=True):
+            connection.send(("set_state", (base_seed, envs[block[0] : block[-1] + 1])))
+        self._gather()
+        self._base_seed, self._started = base_seed, True
+        self._returns = torch.as_tensor(np.array(state["returns"], dtype=np.float32))
+        self._lengths = torch.as_tensor(np.array(state["lengths"], dtype=np.int32))
+        self._success_once = torch.as_tensor(np.array(state["success_once"], dtype=np.bool_))
+
     def _check_open(self) -> None:
         if self._closed:
             raise RuntimeError("the CpuVectorEnv is closed")
@@ -441,6 +527,14 @@ class CpuVectorEnv:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _config_key(config: EnvConfig) -> dict[str, Any]:
+    """The settings an env state belongs to (recording and the grasp flag aside)."""
+    return {"env_id": config.env_id, "max_episode_steps": config.max_episode_steps,
+            "ignore_terminations": config.ignore_terminations,
+            "control_mode": config.control_mode, "obs_mode": config.obs_mode,
+            "reward_mode": config.reward_mode, "env_kwargs": dict(config.env_kwargs)}
 
 
 def _torch_dtype(array: npt.NDArray[Any]) -> torch.dtype:
