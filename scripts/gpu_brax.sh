@@ -21,7 +21,8 @@
 # WORK (runs/gpu_brax), HEURISTIC_STEPS / STL_STEPS (env steps, default 60M each),
 # TRAIN_SECONDS (budget of one training step per call, default 240), CALL_SECONDS (stop
 # starting new steps after this many seconds of the call, default 550), STL_BACKEND (jax),
-# BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both), EVAL
+# BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both), ABLATION
+# (1: also train the GPT-5.6 reward without its specification term, `--spec-weight 0`), EVAL
 # (0: stop after training and evaluate elsewhere, e.g. on a CPU that has imageio for the videos),
 # MODEL (barkour; "quadruped" = the project's small model, for a CPU smoke run) and extra
 # arguments TRAIN_ARGS / EXPERT_ARGS / EVAL_ARGS (e.g. tiny sizes for that smoke run).
@@ -116,9 +117,19 @@ for bank in $BANKS; do
   rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
 done
 
+# 3b. with ABLATION=1: the GPT-5.6 bank's reward without its specification term (w_spec = 0:
+#     safety, effort, tracking and action rate alone), to show what the specification teaches
+ablation=()
+if [ "${ABLATION:-0}" = 1 ]; then
+  train locomotion_gpt_nospec "$STL_STEPS" --reward stl --bank "$WORK/locomotion_gpt.json" \
+    --stl-backend "$STL_BACKEND" --spec-weight 0
+  rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
+  ablation=(locomotion_gpt_nospec)
+fi
+
 # 4. evaluation (paper protocol) with a short video each
 [ "${EVAL:-1}" = 1 ] || { log "training done; evaluation left for another machine (EVAL=0)"; exit 0; }
-for method in heuristic $(for bank in $BANKS; do echo "locomotion_$bank"; done); do
+for method in heuristic $(for bank in $BANKS; do echo "locomotion_$bank"; done) "${ablation[@]}"; do
   [ -f "$WORK/EVAL_$method" ] && continue
   if [ "$(left)" -lt 100 ]; then log "no time left to evaluate $method; run again"; exit 0; fi
   video=(--video "$RESULTS/$method.mp4" --video-velocity 1.6)

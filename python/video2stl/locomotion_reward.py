@@ -29,7 +29,7 @@ JAX from the same :class:`LocomotionRewardSpec`.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -110,12 +110,14 @@ class LocomotionRewardSpec:
         return self.modes[0].model.predicates
 
     @classmethod
-    def from_artifact(cls, grounded: GroundedBank,
-                      speed_source: SpeedSource = "measured") -> LocomotionRewardSpec:
+    def from_artifact(cls, grounded: GroundedBank, speed_source: SpeedSource = "measured",
+                      spec_weight: float | None = None) -> LocomotionRewardSpec:
         """The spec of a filtered locomotion bank with a reward record.
 
         With a preset, every mode of its table is resolved; without one the bank has a single
-        mode (its grounded values), no hysteresis and the plain weighted mean.
+        mode (its grounded values), no hysteresis and the plain weighted mean. ``spec_weight``
+        replaces the preset's ``w_spec`` (GPT-5.6 / Qwen terms only; 0 is the ablation whose
+        reward keeps the safety, effort, tracking and action-rate terms alone).
         """
         if grounded.domain != "locomotion":
             raise GroundingError(f"the locomotion reward needs a locomotion bank, got "
@@ -139,6 +141,14 @@ class LocomotionRewardSpec:
         aggregation = None if base is None else base.groups
         if aggregation is not None:
             groups = _groups(grounded, modes, aggregation, weights)
+        auxiliary = None if base is None else base.auxiliary
+        if spec_weight is not None:
+            if auxiliary is None:
+                raise GroundingError("spec_weight needs a preset with the GPT-5.6 / Qwen "
+                                     "auxiliary terms (w_spec); this bank has none")
+            if not (np.isfinite(spec_weight) and spec_weight >= 0.0):
+                raise GroundingError(f"spec_weight must be finite and >= 0, got {spec_weight}")
+            auxiliary = replace(auxiliary, spec_weight=float(spec_weight))
         return cls(
             modes=modes, switch=None if base is None else base.switch,
             speed_source=speed_source, local_ids=list(spec.local), weights=weights,
@@ -147,7 +157,7 @@ class LocomotionRewardSpec:
                                     beta_temporal=spec.beta_temporal),
             lambda_stl=spec.lambda_local, warmup_steps=grounded.config.warmup_steps,
             groups=groups, group_beta=0.0 if aggregation is None else aggregation.beta,
-            auxiliary=None if base is None else base.auxiliary,
+            auxiliary=auxiliary,
         )
 
 
@@ -234,8 +244,8 @@ class LocomotionReward:
     """
 
     def __init__(self, grounded: GroundedBank, num_envs: int,
-                 speed_source: SpeedSource = "measured") -> None:
-        self.spec = LocomotionRewardSpec.from_artifact(grounded, speed_source)
+                 speed_source: SpeedSource = "measured", spec_weight: float | None = None) -> None:
+        self.spec = LocomotionRewardSpec.from_artifact(grounded, speed_source, spec_weight)
         self._streams = [MarginStream(m.model, num_envs) for m in self.spec.modes]
         self._monitors = [
             v2s.RollingMonitor(v2s.Bank(m.formulas, predicates=m.model.predicates),

@@ -150,6 +150,25 @@ def test_gpt_terms_and_the_warm_up_gate(gpt: GroundedBank) -> None:
     assert np.all(gate[60:, 0] == 1.0) and np.all(gate[60:, 1] == 0.0)
 
 
+def test_spec_weight_zero_leaves_the_auxiliary_terms_alone(gpt: GroundedBank,
+                                                            gemini: GroundedBank) -> None:
+    full, ablated = LocomotionReward(gpt, num_envs=2), LocomotionReward(gpt, 2, spec_weight=0.0)
+    assert ablated.spec.auxiliary is not None and ablated.spec.auxiliary.spec_weight == 0.0
+    rng = np.random.default_rng(4)
+    for t in range(60):
+        signals = _signals(t, 2)
+        action, prev = rng.normal(size=(2, 12)), rng.normal(size=(2, 12))
+        a, b = full.step(signals, action, prev), ablated.step(signals, action, prev)
+        np.testing.assert_allclose(b.terms["spec"], a.terms["spec"])
+        np.testing.assert_allclose(b.terms["stl"], a.terms["safety"] + a.terms["effort"])
+        np.testing.assert_allclose(b.reward, a.reward - a.terms["gate"] * a.terms["spec"])
+    assert np.any(a.terms["gate"] * a.terms["spec"] != 0.0)
+    with pytest.raises(GroundingError, match="needs a preset with the GPT-5.6 / Qwen"):
+        LocomotionReward(gemini, num_envs=1, spec_weight=0.0)
+    with pytest.raises(GroundingError, match="spec_weight must be finite and >= 0"):
+        LocomotionReward(gpt, num_envs=1, spec_weight=-1.0)
+
+
 def test_gemini_groups_aggregate_by_soft_min(gemini: GroundedBank) -> None:
     reward = LocomotionReward(gemini, num_envs=3)
     spec = reward.spec

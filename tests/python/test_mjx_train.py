@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import types
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +64,9 @@ def test_ppo_checkpoints_and_resumes(tmp_path: Path) -> None:
     assert progress["finished"] and len(progress["runs"]) == 2
     assert progress["runs"][1]["started_env_steps"] == CHUNK
     assert all(s > 0 for run in progress["runs"] for s in run["brax_env_steps_per_second"])
+    with pytest.raises(ValueError, match="trained with spec_weight None; this run asks for 0.0"):
+        train(env, replace(settings, num_timesteps=4 * CHUNK), run_dir,
+              extra_progress={"spec_weight": 0.0}, log=lines.append)
 
 
 def test_settings_reject_inconsistent_batches() -> None:

@@ -88,8 +88,13 @@ def _train(args: argparse.Namespace) -> int:
         from video2stl.grounding.artifact import GroundedBank
         from video2stl.mjx.stl_reward import LocomotionSTLReward
 
-        stl_reward = LocomotionSTLReward(GroundedBank.load(args.bank), backend=args.stl_backend)
+        stl_reward = LocomotionSTLReward(GroundedBank.load(args.bank), backend=args.stl_backend,
+                                         spec_weight=args.spec_weight)
         extra["stl_backend"] = args.stl_backend
+        if args.spec_weight is not None:
+            extra["spec_weight"] = args.spec_weight
+    elif args.spec_weight is not None:
+        raise ValueError("--spec-weight applies to --reward stl only")
     env = _env(args, args.reward, stl_reward)
     if stl_reward is not None and args.measure_stl_share:
         share = stl_step_share(env, _env(args), num_envs=args.share_envs)
@@ -235,6 +240,9 @@ def register(subparsers: Any) -> None:
     train.add_argument("--reward", choices=("heuristic", "stl"), default="heuristic")
     train.add_argument("--bank", type=Path, help="filtered grounded bank JSON (--reward stl)")
     train.add_argument("--stl-backend", choices=("jax", "callback"), default="jax")
+    train.add_argument("--spec-weight", type=float, default=None,
+                       help="replace the preset's w_spec (GPT-5.6 / Qwen banks); 0 trains the "
+                            "ablation without the specification term")
     train.add_argument("--max-seconds", type=float, default=float("inf"))
     train.add_argument("--measure-stl-share", action="store_true",
                        help="time the env step with and without the STL term first")

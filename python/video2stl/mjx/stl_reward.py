@@ -63,12 +63,13 @@ class LocomotionSTLReward:
     """
 
     def __init__(self, grounded: GroundedBank, backend: Backend = "jax",
-                 speed_source: SpeedSource = "measured", dtype: type = jnp.float32) -> None:
+                 speed_source: SpeedSource = "measured", dtype: type = jnp.float32,
+                 spec_weight: float | None = None) -> None:
         if backend not in BACKENDS:
             raise GroundingError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
         self.backend = backend
         self.dtype = dtype
-        self.spec = LocomotionRewardSpec.from_artifact(grounded, speed_source)
+        self.spec = LocomotionRewardSpec.from_artifact(grounded, speed_source, spec_weight)
         self.predicates = self.spec.predicates
         self.term_names = term_names(self.spec)
         self._margins = [

@@ -48,6 +48,8 @@ brax_compat.install()  # brax looks jax.device_put_replicated up at call time
 
 CHECKPOINT = "checkpoint.pkl"
 PROGRESS = "progress.json"
+RUN_IDENTITY = ("reward", "spec_weight")
+"""Run-record keys a resumed run must share with the runs before it in the same directory."""
 Params = tuple[Any, Any, Any]
 """(normaliser state, policy parameters, value parameters) as Brax PPO returns them."""
 
@@ -153,6 +155,12 @@ def train(
         write_json_atomic(root / PROGRESS, progress)
         return TrainResult(done_steps, True, 0.0, 0.0, progress)
 
+    runs = progress.get("runs") or []
+    for key in RUN_IDENTITY:
+        if runs and runs[-1].get(key) != dict(extra_progress or {}).get(key):
+            raise ValueError(f"{root} was trained with {key} {runs[-1].get(key)!r}; this run "
+                             f"asks for {dict(extra_progress or {}).get(key)!r} (use another "
+                             f"run directory)")
     restore = None
     if (root / CHECKPOINT).is_file():
         restore, _ = load_params(root / CHECKPOINT)
