@@ -18,7 +18,7 @@ pytest.importorskip("mani_skill")
 from video2stl.cli import main
 from video2stl.demo import EMBEDDED_DATASET
 from video2stl.maniskill.envs import make_training_env
-from video2stl.maniskill.evaluate import SuccessCounter, SuccessSummary
+from video2stl.maniskill.evaluate import SuccessCounter, SuccessSummary, pooled_rate
 from video2stl.maniskill.ppo import Agent, PPOConfig, compute_gae
 from video2stl.maniskill.train import (
     TrainConfig,
@@ -88,6 +88,16 @@ def test_success_once_restarts_with_each_episode_of_an_env() -> None:
     assert counter.at_end == [False, False, True]
     with pytest.raises(ValueError, match="shape"):
         counter.step(torch.zeros(2, dtype=torch.bool), torch.zeros(2, dtype=torch.bool))
+
+
+def test_learning_curves_pool_the_episodes_of_several_updates() -> None:
+    rows = [{"episodes": 4.0, "success_once": 1.0}, {"episodes": 0.0, "success_once": 0.0},
+            {"episodes": 12.0, "success_once": 0.25}, {"episodes": 8.0, "success_once": 0.5}]
+    assert pooled_rate(rows, "success_once", window=1)[2:] == [0.25, 0.5]
+    assert pooled_rate(rows, "success_once", window=3) == [1.0, 1.0, 7 / 16, 7 / 20]
+    assert np.isnan(pooled_rate([{"episodes": 0.0, "success_once": 0.0}], "success_once")[0])
+    with pytest.raises(ValueError, match="window must be >= 1"):
+        pooled_rate(rows, "success_once", window=0)
 
 
 def test_step_success_takes_pre_reset_values_of_done_envs() -> None:

@@ -25,7 +25,7 @@ from video2stl.mjx.brax_compat import device_put_replicated, install
 from video2stl.mjx.evaluate import Rollouts, rollout_metrics, summarise
 from video2stl.mjx.joystick_env import JoystickConfig, JoystickEnv
 from video2stl.mjx.ppo_settings import PPOSettings
-from video2stl.mjx.train import CHECKPOINT, PROGRESS, load_params, train
+from video2stl.mjx.train import CHECKPOINT, PROGRESS, branch, load_params, train
 
 CHUNK = 8 * 5 * 4
 """Env steps of one PPO update of the tiny settings (batch 8 x unroll 5 x 4 minibatches)."""
@@ -67,6 +67,15 @@ def test_ppo_checkpoints_and_resumes(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="trained with spec_weight None; this run asks for 0.0"):
         train(env, replace(settings, num_timesteps=4 * CHUNK), run_dir,
               extra_progress={"spec_weight": 0.0}, log=lines.append)
+    start = branch(run_dir / CHECKPOINT, tmp_path / "ablation")
+    assert start["env_steps"] == 3 * CHUNK and start["runs"] == []
+    assert start["branched_from"]["reward_mode"] == "heuristic"
+    branched, meta = load_params(tmp_path / "ablation" / CHECKPOINT)
+    assert meta["env_steps"] == 3 * CHUNK
+    same = jax.tree_util.tree_map(lambda a, b: bool(np.array_equal(a, b)), resumed, branched)
+    assert all(jax.tree_util.tree_leaves(same))
+    with pytest.raises(ValueError, match="already holds a run"):
+        branch(run_dir / CHECKPOINT, tmp_path / "ablation")
 
 
 def test_settings_reject_inconsistent_batches() -> None:

@@ -104,8 +104,31 @@ def run_evaluation(agent: Agent, env: VectorEnv, max_episode_steps: int, seed: i
     return SuccessSummary.of(counter.once, counter.at_end)
 
 
+POOL_UPDATES = 5
+"""Updates pooled per point of a learning curve. The envs start in lockstep, so an update's
+finished episodes are one phase of the episode cycle (e.g. only early successes, when no time
+limit falls in it: PushCube's 50-step episodes and 20-step rollouts repeat every 5 updates);
+pooling a full cycle weighs every episode that ended once."""
+
+
+def pooled_rate(rows: Sequence[Mapping[str, float]], key: str,
+                window: int = POOL_UPDATES) -> list[float]:
+    """Per update, the rate ``key`` over all episodes that ended in it and the ``window - 1``
+    updates before it (each update's rate weighted by its number of finished episodes)."""
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    rates = []
+    for k in range(len(rows)):
+        recent = rows[max(0, k - window + 1) : k + 1]
+        episodes = sum(r["episodes"] for r in recent)
+        rates.append(sum(r[key] * r["episodes"] for r in recent) / episodes if episodes
+                     else float("nan"))
+    return rates
+
+
 def plot_learning_curves(task: str, runs: Mapping[str, Path], out: Path) -> Path:
-    """Training success-once / success-at-end against env steps, one line per method."""
+    """Training success-once / success-at-end against env steps, one line per method, each
+    point pooled over the episodes of the last :data:`POOL_UPDATES` updates."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -115,14 +138,18 @@ def plot_learning_curves(task: str, runs: Mapping[str, Path], out: Path) -> Path
         raise ValueError("plot_learning_curves needs at least one run")
     figure, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=True)
     for method, progress in runs.items():
-        rows = [r for r in read_progress(progress) if r.get("episodes", 0) > 0]
-        if not rows:
+        rows = [{**r, "episodes": r.get("episodes", 0)} for r in read_progress(progress)]
+        if not any(r["episodes"] > 0 for r in rows):
             raise ValueError(f"{progress}: no update with finished episodes to plot")
+        rows = [{**r, **{k: r[k] if r["episodes"] else 0.0 for k in ("success_once",
+                                                                    "success_at_end")}}
+                for r in rows]
         steps = [r["global_step"] for r in rows]
         for axis, key in zip(axes, ("success_once", "success_at_end"), strict=True):
-            axis.plot(steps, [r[key] for r in rows], label=method)
+            axis.plot(steps, pooled_rate(rows, key), label=method)
     for axis, title in zip(axes, ("success-once", "success-at-end"), strict=True):
-        axis.set_title(f"{task}: training episodes, {title}")
+        axis.set_title(f"{task}: training episodes, {title}\n(pooled over {POOL_UPDATES} "
+                       f"updates)")
         axis.set_xlabel("env steps")
         axis.grid(alpha=0.3)
     axes[0].set_ylabel("success rate")

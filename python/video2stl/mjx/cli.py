@@ -106,12 +106,28 @@ def _train(args: argparse.Namespace) -> int:
         from video2stl.spec.atomic_io import write_json_atomic
 
         write_json_atomic(Path(args.run_dir) / "stl_step_share.json", share)
+    if args.branch_from is not None:
+        _branch(args.branch_from, Path(args.run_dir))
     result = train(env, settings, args.run_dir, max_seconds=args.max_seconds,
                    extra_progress=extra)
     state = "finished" if result.finished else "paused (run again to continue)"
     print(f"train: {result.env_steps:,} of {settings.num_timesteps:,} env steps, {state}; "
           f"{result.run_seconds:.0f}s this run, {result.env_steps_per_second:,.0f} env-steps/s")
     return EXIT_OK
+
+
+def _branch(source: Path, run_dir: Path) -> None:
+    """Branch ``run_dir`` from ``source`` once; the same command then resumes the branch."""
+    from video2stl.mjx.train import PROGRESS, branch
+
+    progress_path = run_dir / PROGRESS
+    if progress_path.is_file():
+        recorded = json.loads(progress_path.read_text()).get("branched_from", {})
+        if recorded.get("checkpoint") != str(source):
+            raise ValueError(f"{run_dir} holds a run that was not branched from {source}")
+        return
+    start = branch(source, run_dir)
+    print(f"branched {run_dir} from {source} at {start['env_steps']:,} env steps")
 
 
 def _eval(args: argparse.Namespace) -> int:
@@ -240,6 +256,9 @@ def register(subparsers: Any) -> None:
     train.add_argument("--reward", choices=("heuristic", "stl"), default="heuristic")
     train.add_argument("--bank", type=Path, help="filtered grounded bank JSON (--reward stl)")
     train.add_argument("--stl-backend", choices=("jax", "callback"), default="jax")
+    train.add_argument("--branch-from", type=Path, default=None,
+                       help="start a new run directory from another run's checkpoint.pkl "
+                            "(parameters and env steps carry over), e.g. for an ablation")
     train.add_argument("--spec-weight", type=float, default=None,
                        help="replace the preset's w_spec (GPT-5.6 / Qwen banks); 0 trains the "
                             "ablation without the specification term")

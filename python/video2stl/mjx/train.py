@@ -130,6 +130,27 @@ def _read_progress(run_dir: Path) -> dict[str, Any]:
     return loaded
 
 
+def branch(source: str | os.PathLike[str], run_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """Start the new run ``run_dir`` from another run's checkpoint ``source``: its parameters
+    (normaliser, policy, value) and its env-step count carry over, and ``progress.json`` says
+    where it branched (an ablation that shares the first steps of a run). Returns the progress
+    record; :func:`train` then continues the branch like any run."""
+    root = Path(run_dir)
+    if (root / CHECKPOINT).exists() or (root / PROGRESS).exists():
+        raise ValueError(f"{root} already holds a run; a branch starts a new run directory")
+    params, meta = load_params(source)
+    if "env_steps" not in meta:
+        raise ValueError(f"{source}: the checkpoint records no env_steps")
+    root.mkdir(parents=True, exist_ok=True)
+    save_params(root / CHECKPOINT, params, meta)
+    progress = {"env_steps": int(meta["env_steps"]), "wall_seconds": 0.0, "runs": [],
+                "finished": False,
+                "branched_from": {"checkpoint": str(source), "env_steps": int(meta["env_steps"]),
+                                  "reward_mode": meta.get("reward_mode")}}
+    write_json_atomic(root / PROGRESS, progress)
+    return progress
+
+
 def train(
     env: JoystickEnv,
     settings: PPOSettings,
