@@ -150,3 +150,16 @@ def test_evaluation_metrics_on_a_scripted_rollout() -> None:
         rollout_metrics(**{**case, "position_xy": case["position_xy"][:, :, :1]})
     with pytest.raises(ValueError, match="warmup"):
         rollout_metrics(**{**case, "warmup": 100})
+
+
+def test_train_cli_refuses_a_spec_weight_without_stl_and_foreign_branches(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from video2stl.cli import main
+
+    run = ["brax", "train", "--model", "quadruped", "--run-dir", str(tmp_path / "run")]
+    assert main([*run, "--spec-weight", "0"]) == 2
+    assert "--spec-weight applies to --reward stl only" in capsys.readouterr().err
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / PROGRESS).write_text(json.dumps({"env_steps": 0, "runs": []}))
+    assert main([*run, "--branch-from", str(tmp_path / "other.pkl")]) == 2
+    assert "was not branched from" in capsys.readouterr().err
