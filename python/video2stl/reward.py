@@ -346,8 +346,7 @@ class TwoTimescaleReward:
         for key, mine in (("predicates", list(self.predicates)), ("local", self.local_ids),
                           ("backbone", self.backbone_id)):
             theirs = state[key]
-            if (list(theirs) if isinstance(theirs, Sequence) and not isinstance(theirs, str)
-                    else theirs) != mine:
+            if (list(theirs) if isinstance(theirs, (list, tuple)) else theirs) != mine:
                 raise GroundingError(f"reward state {key!r} is {theirs!r}, this reward has "
                                      f"{mine!r}: it was saved for another bank")
         age = np.asarray(state["age"])

@@ -104,6 +104,15 @@ class FrameStream:
             )
         return array
 
+    def _env_rows(self, value: npt.ArrayLike, label: str) -> FloatArray:
+        """``value`` as float64 with one leading row per env, or an error naming ``label``."""
+        array = np.asarray(value, dtype=np.float64)
+        if array.ndim < 1 or array.shape[0] != self.num_envs:
+            raise GroundingError(
+                f"{label} must have a leading env axis of {self.num_envs}, got shape {array.shape}"
+            )
+        return array
+
     def state(self) -> dict[str, object]:
         """A copy of what the next :meth:`push` reads: each env's first and previous samples of
         the current episode and which envs start a new one (for checkpoints)."""
@@ -128,13 +137,7 @@ class FrameStream:
                 raise GroundingError(f"frame state {key!r} must map signal names to arrays")
             views[key] = {}
             for name, value in given.items():
-                array = np.array(value, dtype=np.float64)
-                if array.ndim < 1 or array.shape[0] != self.num_envs:
-                    raise GroundingError(
-                        f"frame state {key}[{name!r}] must have a leading env axis of "
-                        f"{self.num_envs}, got shape {array.shape}"
-                    )
-                views[key][name] = array
+                views[key][name] = self._env_rows(value, f"frame state {key}[{name!r}]").copy()
         if set(views["first"]) != set(views["previous"]):
             raise GroundingError(
                 f"frame state signals differ: first {sorted(views['first'])}, "
@@ -145,12 +148,7 @@ class FrameStream:
     def push(self, signals: Mapping[str, npt.ArrayLike]) -> SignalFrame:
         current: dict[str, FloatArray] = {}
         for name, value in signals.items():
-            array = np.asarray(value, dtype=np.float64)
-            if array.ndim < 1 or array.shape[0] != self.num_envs:
-                raise GroundingError(
-                    f"signal {name!r} must have a leading env axis of {self.num_envs}, "
-                    f"got shape {array.shape}"
-                )
+            array = self._env_rows(value, f"signal {name!r}")
             if not np.all(np.isfinite(array)):
                 env = int(np.argwhere(~np.isfinite(array))[0][0])
                 raise GroundingError(f"signal {name!r} has a non-finite value in env {env}")

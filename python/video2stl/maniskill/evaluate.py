@@ -120,8 +120,9 @@ def pooled_rate(rows: Sequence[Mapping[str, float]], key: str,
     rates = []
     for k in range(len(rows)):
         recent = rows[max(0, k - window + 1) : k + 1]
-        episodes = sum(r["episodes"] for r in recent)
-        rates.append(sum(r[key] * r["episodes"] for r in recent) / episodes if episodes
+        ended = [r for r in recent if r["episodes"] > 0]  # the others log no rate (NaN)
+        episodes = sum(r["episodes"] for r in ended)
+        rates.append(sum(r[key] * r["episodes"] for r in ended) / episodes if episodes
                      else float("nan"))
     return rates
 
@@ -141,9 +142,6 @@ def plot_learning_curves(task: str, runs: Mapping[str, Path], out: Path) -> Path
         rows = [{**r, "episodes": r.get("episodes", 0)} for r in read_progress(progress)]
         if not any(r["episodes"] > 0 for r in rows):
             raise ValueError(f"{progress}: no update with finished episodes to plot")
-        rows = [{**r, **{k: r[k] if r["episodes"] else 0.0 for k in ("success_once",
-                                                                    "success_at_end")}}
-                for r in rows]
         steps = [r["global_step"] for r in rows]
         for axis, key in zip(axes, ("success_once", "success_at_end"), strict=True):
             axis.plot(steps, pooled_rate(rows, key), label=method)

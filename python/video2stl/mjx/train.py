@@ -176,12 +176,12 @@ def train(
         write_json_atomic(root / PROGRESS, progress)
         return TrainResult(done_steps, True, 0.0, 0.0, progress)
 
-    runs = progress.get("runs") or []
+    extra = dict(extra_progress or {})
+    last = (progress.get("runs") or [{}])[-1]
     for key in RUN_IDENTITY:
-        if runs and runs[-1].get(key) != dict(extra_progress or {}).get(key):
-            raise ValueError(f"{root} was trained with {key} {runs[-1].get(key)!r}; this run "
-                             f"asks for {dict(extra_progress or {}).get(key)!r} (use another "
-                             f"run directory)")
+        if progress.get("runs") and last.get(key) != extra.get(key):
+            raise ValueError(f"{root} was trained with {key} {last.get(key)!r}; this run asks "
+                             f"for {extra.get(key)!r} (use another run directory)")
     restore = None
     if (root / CHECKPOINT).is_file():
         restore, _ = load_params(root / CHECKPOINT)
@@ -191,7 +191,7 @@ def train(
     started = time.monotonic()
     run_record: dict[str, Any] = {
         "command": " ".join(sys.argv), "started_env_steps": done_steps,
-        "machine": _machine(), **(dict(extra_progress or {})),
+        "machine": _machine(), **extra,
     }
     prior_wall = float(progress.get("wall_seconds", 0.0))
     state: dict[str, Any] = {"steps": 0, "sps": []}
