@@ -21,6 +21,7 @@
 # WORK (runs/gpu_brax), HEURISTIC_STEPS / STL_STEPS (env steps, default 60M each),
 # TRAIN_SECONDS (budget of one training step per call, default 240), CALL_SECONDS (stop
 # starting new steps after this many seconds of the call, default 550), STL_BACKEND (jax),
+# BACKEND_BENCH (1: time the jax and callback STL backends inside PPO first, step 2b),
 # BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both), ABLATION
 # (1: also train the GPT-5.6 reward without its specification term, `--spec-weight 0`), EVAL
 # (0: stop after training and evaluate elsewhere, e.g. on a CPU that has imageio for the videos),
@@ -48,7 +49,8 @@ read -r -a EXPERT_EXTRA <<< "${EXPERT_ARGS:-}"
 read -r -a EVAL_EXTRA <<< "${EVAL_ARGS:-}"
 export MENAGERIE_ROOT=${MENAGERIE_ROOT:-$PWD/.menagerie}
 export MUJOCO_GL=${MUJOCO_GL:-egl}
-export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$PWD/$WORK/xla_cache}
+case $WORK in /*) cache=$WORK/xla_cache ;; *) cache=$PWD/$WORK/xla_cache ;; esac
+export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$cache}
 export PYTHONUNBUFFERED=1
 mkdir -p "$OUT" "$WORK" "$RESULTS"
 LOG="$WORK/gpu_brax.log"
@@ -106,6 +108,34 @@ if [ ! -f "$WORK/GROUNDED" ]; then
     else log "matplotlib is not installed here: report_$bank left for a machine that has it"; fi
   done
   touch "$WORK/GROUNDED"
+fi
+
+# 2b. with BACKEND_BENCH=1: the two STL reward backends inside PPO (issue 8). The same short
+#     GPT-5.6 run from scratch with each backend, in chunks of BENCH_CHUNK env steps; the last
+#     chunk's Brax training env-steps/s (compilation falls in the first) is the comparison,
+#     written to $WORK/backend_bench.json.
+if [ "${BACKEND_BENCH:-0}" = 1 ] && [ ! -f "$WORK/backend_bench.json" ]; then
+  chunk=${BENCH_CHUNK:-3000000}
+  for backend in jax callback; do
+    train "bench_$backend" $((3 * chunk)) --reward stl --bank "$WORK/locomotion_gpt.json" \
+      --stl-backend "$backend" --checkpoint-every "$chunk"
+    rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
+  done
+  python3 - "$WORK" <<'PY' 2>&1 | tee -a "$LOG"
+import json, os, sys
+work = sys.argv[1]
+rows = {}
+for backend in ("jax", "callback"):
+    run = json.load(open(f"{work}/bench_{backend}/progress.json"))["runs"][-1]
+    rows[backend] = {"env_steps": run["env_steps"], "seconds": run["seconds"],
+                     "machine": run["machine"], "chunk_env_steps_per_second":
+                     run["brax_env_steps_per_second"]}
+tmp = f"{work}/backend_bench.json.tmp"
+with open(tmp, "w") as f:
+    json.dump(rows, f, indent=2)
+os.replace(tmp, f"{work}/backend_bench.json")
+print(json.dumps(rows))
+PY
 fi
 
 # 3. Video2STL PPO with each bank of $BANKS (default: the GPT-5.6 bank)
