@@ -222,9 +222,15 @@ def _tree(value: Any, leaf: Any) -> Any:
 
 
 def _worker_main(connection: Connection, config: EnvConfig, env_indices: list[int]) -> None:
-    """Worker loop: build the envs, then answer ``reset`` / ``step`` / ``close`` commands."""
+    """Worker loop: build the envs, then answer ``reset`` / ``step`` / ``close`` commands.
+
+    A closed pipe means the parent is gone (killed, or it crashed): the worker then returns at
+    once, without closing its envs one by one (for thousands of ManiSkill envs that takes
+    minutes of a core, and the process's exit frees them anyway).
+    """
     torch.set_num_threads(1)
     envs: _WorkerEnvs | None = None
+    parent_gone = False
     try:
         envs = _WorkerEnvs(config, env_indices)
         connection.send(("ok", envs.spaces()))
@@ -243,12 +249,17 @@ def _worker_main(connection: Connection, config: EnvConfig, env_indices: list[in
                 break
             else:
                 raise ValueError(f"unknown worker command {command!r}")
-    except (EOFError, KeyboardInterrupt):
+    except (EOFError, BrokenPipeError, ConnectionResetError):
+        parent_gone = True
+    except KeyboardInterrupt:
         pass
     except Exception:  # noqa: BLE001 (the parent re-raises it with this traceback)
-        connection.send(("error", traceback.format_exc()))
+        try:
+            connection.send(("error", traceback.format_exc()))
+        except (BrokenPipeError, ConnectionResetError):
+            parent_gone = True
     finally:
-        if envs is not None:
+        if envs is not None and not parent_gone:
             envs.close()
         connection.close()
 
