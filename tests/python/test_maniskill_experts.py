@@ -187,14 +187,25 @@ def test_scripted_pusher_collects_a_valid_dataset_with_provenance(tmp_path: Path
         assert trajectory.signals["task_success"][-1] == float(trajectory.success)
         assert trajectory.length == trajectory.meta["steps"] + 1 <= 60
     assert data.trajectories[2].meta["mode"] == "misdirected"
-    # Seed 0 reproduces the first episodes of the committed data set bit for bit.
+    # Seed 0 reproduces the first episodes of the committed data set: the same env seeds,
+    # reset states and goals bit for bit, the same length and outcome, and the same motion up
+    # to CPU PhysX's float32 rounding, which differs between processors (measured on two
+    # machines: up to 4.7 mm in the cube position and 0.03 in its quaternion after 30 steps;
+    # the per-step success flag may then flip one step earlier or later at its threshold).
     committed = Path(__file__).parents[2] / "results/maniskill/pushcube/experts.h5"
     if committed.exists():
         reference = TrajectorySet.load(committed).trajectories[:2]
         for mine, theirs in zip(data.trajectories[:2], reference, strict=True):
             assert mine.meta["env_seed"] == theirs.meta["env_seed"]
+            assert mine.length == theirs.length and mine.success == theirs.success
             for name, value in theirs.signals.items():
-                np.testing.assert_array_equal(mine.signals[name], value)
+                np.testing.assert_array_equal(mine.signals[name][0], value[0])
+                if name == "task_success":
+                    assert mine.signals[name][-1] == value[-1]
+                    continue
+                tolerance = 0.1 if name.endswith("_quat") else 0.02
+                np.testing.assert_allclose(mine.signals[name], value, rtol=0, atol=tolerance,
+                                           err_msg=name)
 
 
 @pytest.mark.maniskill
