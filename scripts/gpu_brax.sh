@@ -122,7 +122,8 @@ if [ "${BACKEND_BENCH:-0}" = 1 ] && [ ! -f "$WORK/backend_bench.json" ]; then
     rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
   done
   python3 - "$WORK" <<'PY' 2>&1 | tee -a "$LOG"
-import json, os, sys
+import json, sys
+from video2stl.spec.atomic_io import write_json_atomic
 work = sys.argv[1]
 rows = {}
 for backend in ("jax", "callback"):
@@ -130,10 +131,7 @@ for backend in ("jax", "callback"):
     rows[backend] = {"env_steps": run["env_steps"], "seconds": run["seconds"],
                      "machine": run["machine"], "chunk_env_steps_per_second":
                      run["brax_env_steps_per_second"]}
-tmp = f"{work}/backend_bench.json.tmp"
-with open(tmp, "w") as f:
-    json.dump(rows, f, indent=2)
-os.replace(tmp, f"{work}/backend_bench.json")
+write_json_atomic(f"{work}/backend_bench.json", rows)
 print(json.dumps(rows))
 PY
 fi
