@@ -64,7 +64,11 @@ def _banks(draw: st.DrawFn) -> tuple[list[v2s.Formula], int, np.ndarray, np.ndar
     x = draw(margin_arrays((steps, 2, len(predicates)), allow_infinity=True))
     resets = draw(st.lists(st.lists(st.booleans(), min_size=2, max_size=2), min_size=steps,
                            max_size=steps))
-    return formulas, window, x.astype(np.float32), np.array(resets, dtype=bool)
+    x = x.astype(np.float32)
+    # XLA flushes float32 subnormals to zero on CPU and GPU, so the JAX path sees such a margin
+    # as 0 while the kernel keeps its sign; margins here are normal floats or zero.
+    x[np.abs(x) < np.finfo(np.float32).tiny] = 0.0
+    return formulas, window, x, np.array(resets, dtype=bool)
 
 
 def _kernel_rolling(bank: v2s.Bank, window: int, semantics: v2s.Semantics,
