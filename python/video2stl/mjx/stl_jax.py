@@ -7,7 +7,9 @@ the window taken as the end of the trace (F/G windows are cut there; an empty F 
 ``-inf``, an empty G window ``+inf``). ``t`` counts from the env's last reset, so right after a
 reset the window starts at the episode's first sample. This is exactly what
 ``video2stl.RollingMonitor.push`` / ``Bank.rolling`` compute (README "Semantics"); the tests
-check it against the kernel with Hypothesis.
+check it against the kernel with Hypothesis. One difference is XLA's, not this module's: XLA
+flushes float32 subnormals (|x| < 1.2e-38) to zero, so such a margin reads as 0 here, where the
+kernel keeps its sign.
 
 A formula bank is compiled once, at construction, from ``Formula.tree()`` into a flat list of
 operations (an explicit stack, no Python recursion). Each operation is evaluated on the static
