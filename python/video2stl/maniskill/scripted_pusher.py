@@ -107,7 +107,7 @@ class ScriptedPusher:
 
     def _behind(self, cube_xy: Vector) -> Vector:
         direction = self._direction(cube_xy)
-        across = np.array([-direction[1], direction[0]])
+        across: Vector = np.array([-direction[1], direction[0]], dtype=np.float64)
         return cube_xy - direction * self.params.standoff + across * self.params.lateral_miss
 
     @staticmethod
