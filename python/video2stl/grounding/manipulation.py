@@ -16,8 +16,9 @@ appendix's::
     On_support = delta_z - |z_o - z_support|   Static = delta_static - m
     Engaged = min(Near, m - delta_engaged)
 
-The remaining predicates follow the same principle (Sec. 4.3): Grasped = min(g - 1/2,
-delta_grasp - d_eo), Released = min(1/2 - g, d_eo - delta_release), Upright = delta_upright -
+The remaining predicates follow the same principle (Sec. 4.3): Grasped = min((2g - 1)
+delta_grasp, delta_grasp - d_eo), Released = min((1 - 2g) delta_release, d_eo - delta_release)
+(the 0/1 flag g in metres, see :class:`Grasped`), Upright = delta_upright -
 theta (tilt of the object's body axis from world z, from the quaternion), In_receptacle =
 delta_in - ||p_o - p_r||, Open = q - delta_open.
 
@@ -344,10 +345,21 @@ class Engaged(_Manipulation):
         )
 
 
+def flag_in_metres(flag_margin: FloatArray, distance_margin: FloatArray,
+                   delta: float) -> FloatArray:
+    """``min(2 (g - 1/2) delta, distance margin)``: the flag term ``g - 1/2`` (or ``1/2 - g``)
+    scaled to ``±delta`` metres, so the distance term, not the flag, sets the margin while the
+    effector is more than ``2 delta`` from where the flag can flip. With the flag left at
+    ``±1/2`` a Grasped margin is −0.5 wherever the gripper is until a grasp happens, and a reward
+    built on it (StackCube's bank has no reach formula, appendix "StackCube-v1") is flat over the
+    whole approach; in metres it rises as the gripper closes in, and its sign is unchanged."""
+    return np.minimum(2.0 * delta * flag_margin, distance_margin)
+
+
 class Grasped(_Manipulation):
     name, meaning = "Grasped", "the grasp flag is set with the effector at the object"
     roles = (("object",),)
-    formula = "min(grasped - 1/2, delta_grasp - ||effector_pos - <0>_pos||_2)"
+    formula = "min((2 grasped - 1) delta_grasp, delta_grasp - ||effector_pos - <0>_pos||_2)"
 
     def terms(self, atom: Atom) -> Sequence[Term]:
         return (
@@ -356,11 +368,15 @@ class Grasped(_Manipulation):
                  "upper", WhileGrasped()),
         )
 
+    def margin(self, atom: Atom, frame: SignalFrame, values: Mapping[str, float]) -> FloatArray:
+        flag, near = (term.margin(frame, atom, values) for term in self.terms(atom))
+        return flag_in_metres(flag, near, values["delta_grasp"])
+
 
 class Released(_Manipulation):
     name, meaning = "Released", "the grasp flag is clear and the effector has moved off"
     roles = (("object",),)
-    formula = "min(1/2 - grasped, ||effector_pos - <0>_pos||_2 - delta_release)"
+    formula = "min((1 - 2 grasped) delta_release, ||effector_pos - <0>_pos||_2 - delta_release)"
 
     def terms(self, atom: Atom) -> Sequence[Term]:
         return (
@@ -368,6 +384,10 @@ class Released(_Manipulation):
             Term("delta_release", effector_distance, f"||effector_pos - {atom.args[0]}_pos||_2",
                  "lower", AfterRelease()),
         )
+
+    def margin(self, atom: Atom, frame: SignalFrame, values: Mapping[str, float]) -> FloatArray:
+        flag, off = (term.margin(frame, atom, values) for term in self.terms(atom))
+        return flag_in_metres(flag, off, values["delta_release"])
 
 
 class Displaced(_Manipulation):
