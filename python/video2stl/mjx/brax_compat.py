@@ -4,7 +4,10 @@ Brax 0.14.2's PPO copies its training state onto every local device with
 ``jax.device_put_replicated``, which jax 0.10 removed (the GPU machine runs jax 0.11.2).
 :func:`device_put_replicated` rebuilds it from ``jax.device_put`` and a ``NamedSharding`` over a
 one-axis mesh of the given devices: every leaf ``x`` becomes an array of shape ``(n, *x.shape)``
-whose slice ``i`` lives on ``devices[i]``, which is what ``jax.pmap`` consumes.
+whose slice ``i`` lives on ``devices[i]``, which is what ``jax.pmap`` consumes. The mesh axis is
+named ``"i"``, the axis brax's PPO, SAC and APG map their updates over (``_PMAP_AXIS_NAME``): jax
+runs ``pmap`` as a ``shard_map`` over a mesh of that name, and jax 0.11 refuses a program that
+meets two meshes once a host callback is inside it (the ``callback`` STL backend).
 :func:`install` puts it on the ``jax`` module only when jax lacks the function.
 """
 
@@ -18,7 +21,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-_AXIS = "replica"
+_AXIS = "i"
 
 
 def device_put_replicated(x: Any, devices: Sequence[jax.Device]) -> Any:
