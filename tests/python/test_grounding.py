@@ -230,7 +230,7 @@ def test_upright_uses_the_tilt_angle_of_the_quaternion() -> None:
     np.testing.assert_allclose(margin, 0.3 - angle, atol=1e-12)
 
 
-def test_grasped_and_released_combine_the_flag_in_metres_and_the_distance() -> None:
+def test_grasped_follows_the_flag_and_released_combines_it_with_the_distance() -> None:
     flag = np.array([0.0, 1.0, 1.0, 0.0])
     obj = np.zeros((4, 3))
     eff = np.array([[0.2, 0, 0], [0.01, 0, 0], [0.02, 0, 0], [0.15, 0, 0]])
@@ -239,8 +239,12 @@ def test_grasped_and_released_combine_the_flag_in_metres_and_the_distance() -> N
     definitions = library("manipulation", GroundingConfig())
     grasped = definitions["Grasped"].margin(Atom("Grasped", ("object",)), frame,
                                             {"flag_grasped": 0.5, "delta_grasp": 0.03})
-    # ungrasped: the distance sets the margin (-0.17, -0.12) down to 2 delta_grasp, then -delta_grasp
-    np.testing.assert_allclose(grasped, [-0.17, 0.02, 0.01, -0.12])
+    # ungrasped: the distance sets the margin (-0.17, -0.12) down to 2 delta_grasp, then
+    # -delta_grasp; grasped: +delta_grasp whatever the grasp offset (0.01 and 0.02 m here)
+    np.testing.assert_allclose(grasped, [-0.17, 0.03, 0.03, -0.12])
+    wide = definitions["Grasped"].margin(Atom("Grasped", ("object",)), frame,
+                                         {"flag_grasped": 0.5, "delta_grasp": 0.005})
+    np.testing.assert_allclose(wide, [-0.195, 0.005, 0.005, -0.145])
     near = definitions["Grasped"].margin(Atom("Grasped", ("object",)), SignalFrame.from_trajectory(
         _single({"grasped": np.zeros(2), "object_pos": np.zeros((2, 3)),
                  "effector_pos": np.array([[0.05, 0, 0], [0.0, 0, 0]])})),

@@ -16,9 +16,9 @@ appendix's::
     On_support = delta_z - |z_o - z_support|   Static = delta_static - m
     Engaged = min(Near, m - delta_engaged)
 
-The remaining predicates follow the same principle (Sec. 4.3): Grasped = min((2g - 1)
-delta_grasp, delta_grasp - d_eo), Released = min((1 - 2g) delta_release, d_eo - delta_release)
-(the 0/1 flag g in metres, see :class:`Grasped`), Upright = delta_upright -
+The remaining predicates follow the same principle (Sec. 4.3): Grasped = delta_grasp while
+g = 1 and min(-delta_grasp, delta_grasp - d_eo) otherwise, Released = min((1 - 2g) delta_release,
+d_eo - delta_release) (the 0/1 flag g in metres, see :class:`Grasped`), Upright = delta_upright -
 theta (tilt of the object's body axis from world z, from the quaternion), In_receptacle =
 delta_in - ||p_o - p_r||, Open = q - delta_open.
 
@@ -350,16 +350,30 @@ def flag_in_metres(flag_margin: FloatArray, distance_margin: FloatArray,
     """``min(2 (g - 1/2) delta, distance margin)``: the flag term ``g - 1/2`` (or ``1/2 - g``)
     scaled to ``±delta`` metres, so the distance term, not the flag, sets the margin while the
     effector is more than ``2 delta`` from where the flag can flip. With the flag left at
-    ``±1/2`` a Grasped margin is −0.5 wherever the gripper is until a grasp happens, and a reward
-    built on it (StackCube's bank has no reach formula, appendix "StackCube-v1") is flat over the
-    whole approach; in metres it rises as the gripper closes in, and its sign is unchanged."""
+    ``±1/2`` a Grasped margin is −0.5 wherever the gripper is until a grasp happens, and every
+    formula that reads it is flat over the whole approach (PlaceSphere's reaching formula φ1
+    ``Near(e,o) AND F Grasped(o)`` among them); in metres it rises as the gripper closes in, and
+    its sign is unchanged."""
     return np.minimum(2.0 * delta * flag_margin, distance_margin)
 
 
 class Grasped(_Manipulation):
-    name, meaning = "Grasped", "the grasp flag is set with the effector at the object"
+    """The object is held (ontology: "securely held by the effector"): the simulator's grasp
+    flag, which ManiSkill sets from both fingers' contact forces on the object. While it is set
+    the margin is ``+delta_grasp``; while it is clear, ``min(-delta_grasp, delta_grasp - d_eo)``,
+    which rises as the effector approaches until it is within ``2 delta_grasp`` of the object.
+
+    ``delta_grasp`` is the Q0.95 of ``d_eo`` on grasped samples: the offset of a successful grasp.
+    It sets the margin's scale and the approach term, not the sign. An earlier rule also required
+    ``d_eo <= delta_grasp`` while grasped. ``d_eo`` is nearly constant over one grasp (StackCube:
+    1.5–4.1 mm, a different offset in each trajectory), so that rule made the predicate false for
+    the whole grasp of about 5 % of the successful trajectories. It removed StackCube's two
+    grasping formulas by −1.2 µm on the held-out set."""
+
+    name, meaning = "Grasped", "the grasp flag is set (approach shaped by the effector distance)"
     roles = (("object",),)
-    formula = "min((2 grasped - 1) delta_grasp, delta_grasp - ||effector_pos - <0>_pos||_2)"
+    formula = ("delta_grasp if grasped = 1, else min(-delta_grasp, delta_grasp - "
+               "||effector_pos - <0>_pos||_2)")
 
     def terms(self, atom: Atom) -> Sequence[Term]:
         return (
@@ -370,7 +384,8 @@ class Grasped(_Manipulation):
 
     def margin(self, atom: Atom, frame: SignalFrame, values: Mapping[str, float]) -> FloatArray:
         flag, near = (term.margin(frame, atom, values) for term in self.terms(atom))
-        return flag_in_metres(flag, near, values["delta_grasp"])
+        delta = values["delta_grasp"]
+        return np.where(flag > 0.0, delta, flag_in_metres(flag, near, delta))
 
 
 class Released(_Manipulation):
