@@ -20,6 +20,7 @@ pytestmark = pytest.mark.mjx
 jax = pytest.importorskip("jax")
 pytest.importorskip("brax")
 pytest.importorskip("mujoco.mjx")
+from brax.training.agents.ppo import train as brax_ppo
 
 from video2stl.mjx.brax_compat import device_put_replicated, install
 from video2stl.mjx.evaluate import Rollouts, rollout_metrics, summarise
@@ -94,7 +95,6 @@ def test_device_put_replicated_shim() -> None:
     assert out["w"].shape == (len(devices), 2, 3) and out["n"].shape == (len(devices),)
     np.testing.assert_array_equal(np.asarray(out["w"])[0], tree["w"])
     assert out["w"].sharding.device_set == set(devices)
-    from brax.training.agents.ppo import train as brax_ppo
     assert out["w"].sharding.mesh.axis_names == (brax_ppo._PMAP_AXIS_NAME,)
     with pytest.raises(ValueError, match="devices"):
         device_put_replicated(tree, [])

@@ -367,8 +367,8 @@ class Grasped(_Manipulation):
     It sets the margin's scale and the approach term, not the sign. An earlier rule also required
     ``d_eo <= delta_grasp`` while grasped. ``d_eo`` is nearly constant over one grasp (StackCube:
     1.5–4.1 mm, a different offset in each trajectory), so that rule made the predicate false for
-    the whole grasp of about 5 % of the successful trajectories. It removed StackCube's two
-    grasping formulas by −1.2 µm on the held-out set."""
+    the whole grasp of about 5 % of the successful trajectories. On StackCube that put the
+    held-out Q0.10 of both grasping formulas at −1.2e−6, and the filter removed them."""
 
     name, meaning = "Grasped", "the grasp flag is set (approach shaped by the effector distance)"
     roles = (("object",),)
