@@ -22,7 +22,8 @@
 # TRAIN_SECONDS (budget of one training step per call, default 240), CALL_SECONDS (stop
 # starting new steps after this many seconds of the call, default 550), STL_BACKEND (jax),
 # BACKEND_BENCH (1: time the jax and callback STL backends inside PPO first, step 2b),
-# BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both), ABLATION
+# BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both, "" for
+# none, e.g. to run only the backend bench or the ablation), ABLATION
 # (1: also train the GPT-5.6 reward without its specification term, `--spec-weight 0`), EVAL
 # (0: stop after training and evaluate elsewhere, e.g. on a CPU that has imageio for the videos),
 # MODEL (barkour; "quadruped" = the project's small model, for a CPU smoke run) and extra
@@ -42,7 +43,7 @@ STL_STEPS=${STL_STEPS:-60000000}
 TRAIN_SECONDS=${TRAIN_SECONDS:-240}
 CALL_SECONDS=${CALL_SECONDS:-550}
 STL_BACKEND=${STL_BACKEND:-jax}
-BANKS=${BANKS:-gpt}
+BANKS=${BANKS-gpt}
 MODEL=${MODEL:-barkour}
 read -r -a TRAIN_EXTRA <<< "${TRAIN_ARGS:-}"
 read -r -a EXPERT_EXTRA <<< "${EXPERT_ARGS:-}"

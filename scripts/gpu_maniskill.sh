@@ -35,11 +35,36 @@ if [ -d .gpu/sim ] && [ ! -d /tmp/site/mani_skill ]; then
   python3 -m pip install -q --no-deps --no-index --target /tmp/site .gpu/sim/*.whl .gpu/py/*.whl \
     $(ls .gpu/v2s/*.whl 2>/dev/null) 2>&1 | tail -2
 fi
+# The slimmed mani-skill wheel leaves out the 21 MB visual mesh of the Panda's wrist camera,
+# which SAPIEN opens when it loads the robot: a box of the camera's size (99 x 23 x 20 mm) stands
+# in for it. It is visual only; these runs observe state, not pixels.
+mesh=/tmp/site/mani_skill/assets/robots/panda/realsense2_description/meshes/d415.stl
+if [ -d /tmp/site/mani_skill ] && [ ! -f "$mesh" ]; then
+  mkdir -p "$(dirname "$mesh")"
+  python3 - "$mesh" <<'PY'
+import sys
+half = (0.0495, 0.0115, 0.010)
+corner = lambda i: tuple(h if i >> k & 1 else -h for k, h in enumerate(half))
+faces = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+lines = ["solid d415_box"]
+for a, b, c, d in faces:
+    for tri in ((a, b, c), (a, c, d)):
+        lines += ["facet normal 0 0 0", "outer loop"]
+        lines += ["vertex %.4f %.4f %.4f" % corner(i) for i in tri]
+        lines += ["endloop", "endfacet"]
+open(sys.argv[1], "w").write("\n".join(lines + ["endsolid d415_box", ""]))
+PY
+fi
 if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
 [ -f python/video2stl/_core.abi3.so ] || cp /tmp/site/video2stl/_core.abi3.so python/video2stl/
 export PYTHONPATH=$PWD/python:/tmp/site:$PWD/.gpu/sim/stub
-[ -f /usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json ] && \
-  export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+# NVIDIA's own manifest names libGLX_nvidia, which gives no vkCreateInstance without a display;
+# the same driver's EGL library does, headless.
+if [ -f /usr/local/nvidia/lib64/libEGL_nvidia.so.0 ]; then
+  printf '{"file_format_version": "1.0.1", "ICD": {"library_path": "%s", "api_version": "1.4.312"}}\n' \
+    /usr/local/nvidia/lib64/libEGL_nvidia.so.0 > /tmp/nvidia_egl_icd.json
+  export VK_DRIVER_FILES=/tmp/nvidia_egl_icd.json
+fi
 V2S=(python3 -c 'import argparse, sys
 from video2stl.maniskill import cli
 p = argparse.ArgumentParser(prog="video2stl")
