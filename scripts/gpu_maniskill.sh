@@ -41,28 +41,18 @@ fi
 mesh=/tmp/site/mani_skill/assets/robots/panda/realsense2_description/meshes/d415.stl
 if [ -d /tmp/site/mani_skill ] && [ ! -f "$mesh" ]; then
   mkdir -p "$(dirname "$mesh")"
-  python3 - "$mesh" <<'PY'
-import sys
-half = (0.0495, 0.0115, 0.010)
-corner = lambda i: tuple(h if i >> k & 1 else -h for k, h in enumerate(half))
-faces = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
-lines = ["solid d415_box"]
-for a, b, c, d in faces:
-    for tri in ((a, b, c), (a, c, d)):
-        lines += ["facet normal 0 0 0", "outer loop"]
-        lines += ["vertex %.4f %.4f %.4f" % corner(i) for i in tri]
-        lines += ["endloop", "endfacet"]
-open(sys.argv[1], "w").write("\n".join(lines + ["endsolid d415_box", ""]))
-PY
+  PYTHONPATH=/tmp/site python3 -c "import sys, trimesh
+trimesh.creation.box(extents=(0.099, 0.023, 0.020)).export(sys.argv[1])" "$mesh"
 fi
 if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
 [ -f python/video2stl/_core.abi3.so ] || cp /tmp/site/video2stl/_core.abi3.so python/video2stl/
 export PYTHONPATH=$PWD/python:/tmp/site:$PWD/.gpu/sim/stub
 # NVIDIA's own manifest names libGLX_nvidia, which gives no vkCreateInstance without a display;
 # the same driver's EGL library does, headless.
-if [ -f /usr/local/nvidia/lib64/libEGL_nvidia.so.0 ]; then
-  printf '{"file_format_version": "1.0.1", "ICD": {"library_path": "%s", "api_version": "1.4.312"}}\n' \
-    /usr/local/nvidia/lib64/libEGL_nvidia.so.0 > /tmp/nvidia_egl_icd.json
+icd=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+if [ -f "$icd" ] && [ -f /usr/local/nvidia/lib64/libEGL_nvidia.so.0 ]; then
+  sed 's#"library_path" *: *"[^"]*"#"library_path": "/usr/local/nvidia/lib64/libEGL_nvidia.so.0"#' \
+    "$icd" > /tmp/nvidia_egl_icd.json
   export VK_DRIVER_FILES=/tmp/nvidia_egl_icd.json
 fi
 V2S=(python3 -c 'import argparse, sys
