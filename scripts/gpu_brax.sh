@@ -24,7 +24,8 @@
 # BACKEND_BENCH (1: time the jax and callback STL backends inside PPO first, step 2b),
 # BANKS (the banks trained with the STL reward, "gpt" by default, "gpt qwen" for both, "" for
 # none, e.g. to run only the backend bench or the ablation), ABLATION
-# (1: also train the GPT-5.6 reward without its specification term, `--spec-weight 0`), EVAL
+# (1: also train the GPT-5.6 reward without its specification term, `--spec-weight 0`, and
+# with it, both from scratch for ABLATION_STEPS env steps (default STL_STEPS): a matched pair), EVAL
 # (0: stop after training and evaluate elsewhere, e.g. on a CPU that has imageio for the videos),
 # MODEL (barkour; "quadruped" = the project's small model, for a CPU smoke run) and extra
 # arguments TRAIN_ARGS / EXPERT_ARGS / EVAL_ARGS (e.g. tiny sizes for that smoke run).
@@ -147,13 +148,17 @@ for bank in $BANKS; do
 done
 
 # 3b. with ABLATION=1: the GPT-5.6 bank's reward without its specification term (w_spec = 0:
-#     safety, effort, tracking and action rate alone), to show what the specification teaches
+#     safety, effort, tracking and action rate alone) and the full reward, both from scratch with
+#     the same seed, settings and budget, to show what the specification teaches
 ablation=()
 if [ "${ABLATION:-0}" = 1 ]; then
-  train locomotion_gpt_nospec "$STL_STEPS" --reward stl --bank "$WORK/locomotion_gpt.json" \
-    --stl-backend "$STL_BACKEND" --spec-weight 0
-  rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
-  ablation=(locomotion_gpt_nospec)
+  for variant in nospec full; do
+    weight=(); [ "$variant" = nospec ] && weight=(--spec-weight 0)
+    train "locomotion_gpt_$variant" "${ABLATION_STEPS:-$STL_STEPS}" --reward stl \
+      --bank "$WORK/locomotion_gpt.json" --stl-backend "$STL_BACKEND" "${weight[@]}"
+    rc=$?; [ "$rc" -eq 0 ] || exit $((rc - 1))
+    ablation+=("locomotion_gpt_$variant")
+  done
 fi
 
 # 4. evaluation (paper protocol) with a short video each
