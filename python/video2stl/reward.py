@@ -11,9 +11,12 @@
   trajectory (default ``alpha = 0.9``, :data:`DEFAULT_SCALE_QUANTILE`), or the locomotion
   tables' ``s_i = 1``;
 * weights ``w_i`` (1 unless a preset or the caller gives others, e.g. Qwen's phi6 = 0.70);
-* the backbone (Sec. 4.6.2, manipulation only unless named): the kept candidate the kernel's
-  :class:`video2stl.PrefixMonitor` accepts as a nested sequence with the most stages, ties
-  broken by the longer span, then by bank order — or the candidate the caller names.
+* the backbone (Sec. 4.6.2, manipulation only unless named): among the kept candidates the
+  kernel's :class:`video2stl.PrefixMonitor` accepts as a nested sequence, the one with the most
+  stages; ties broken by the latest completion on ``D_ground`` (the median share of a
+  demonstration that has passed when the monitor first reaches the last stage: the sequence
+  that follows the demonstrated progression furthest, Sec. 4.6.2's "main progression of the
+  task"), then by the longer span, then by bank order — or the candidate the caller names.
 
 :class:`TwoTimescaleReward` computes, per environment and step,
 ``r_local = sum_i w_i tanh(rho_sp_i(W_t) / s_i) / sum_i w_i`` over ``Phi_local`` on the
@@ -68,8 +71,35 @@ def _backbone_stages(record: FormulaRecord, predicates: Sequence[str]) -> int | 
     return int(monitor.num_stages)
 
 
+def _completion(
+    record: FormulaRecord, predicates: Sequence[str], stages: int,
+    demonstrations: Sequence[FloatArray],
+) -> float:
+    """Median over the demonstrations (margins ``[T, P]`` each) of the share of the
+    demonstration that has passed when the prefix monitor first reaches stage ``stages``
+    (``(t + 1) / T``; 0 for a demonstration that never reaches it)."""
+    monitor = v2s.PrefixMonitor.from_formula(grounded_formula(record), num_envs=1,
+                                             predicates=list(predicates))
+    shares = []
+    for margins in demonstrations:
+        monitor.reset()
+        share = 0.0
+        for t, row in enumerate(margins):
+            monitor.step(row[None])
+            if int(monitor.stage[0]) == stages:
+                share = (t + 1) / len(margins)
+                break
+        shares.append(share)
+    return float(np.median(shares)) if shares else 0.0
+
+
+BACKBONE_RULE = ("most stages, then the latest median completion on D_ground, then the longest "
+                 "span, then bank order")
+
+
 def _choose_backbone(
-    kept: Sequence[FormulaRecord], predicates: Sequence[str], named: str | None, domain: str
+    kept: Sequence[FormulaRecord], predicates: Sequence[str], named: str | None, domain: str,
+    demonstrations: Sequence[FloatArray],
 ) -> tuple[FormulaRecord | None, int | None, str]:
     if named is not None:
         matches = [r for r in kept if r.candidate_id == named]
@@ -87,15 +117,16 @@ def _choose_backbone(
         return matches[0], stages, "named by the user"
     if domain == "locomotion":
         return None, None, "none: the locomotion reward is local only (Sec. 4.6.2)"
-    ranked = []
-    for position, record in enumerate(kept):
-        stages = _backbone_stages(record, predicates)
-        if stages is not None:
-            ranked.append((stages, record.span or 0, -position, record))
-    if not ranked:
+    sequences = [(position, record, stages) for position, record in enumerate(kept)
+                 if (stages := _backbone_stages(record, predicates)) is not None]
+    if not sequences:
         return None, None, "none: no kept candidate is a nested sequence"
-    stages, _, _, record = max(ranked, key=lambda item: item[:3])
-    return record, stages, "most stages, then the longest span, then bank order"
+    most = max(stages for _, _, stages in sequences)
+    ranked = [(_completion(record, predicates, stages, demonstrations), record.span or 0,
+               -position, record)
+              for position, record, stages in sequences if stages == most]
+    record = max(ranked, key=lambda item: item[:3])[3]
+    return record, most, BACKBONE_RULE
 
 
 HORIZON_RULES = ("all_but_backbone", "smallest", "largest")
@@ -162,8 +193,12 @@ def build_reward(
             raise GroundingError(f"{name} must be finite and >= 0, got {value}")
     spans = {r.candidate_id: r.span or 0 for r in kept}
     model = MarginModel.from_artifact(grounded)
-    chosen_backbone, stages, backbone_rule = _choose_backbone(kept, model.predicates, backbone,
-                                                              grounded.domain)
+    demonstrations: list[FloatArray] = []
+    if grounded.preset is None or (backbone is None and grounded.domain != "locomotion"):
+        split = recorded_split(grounded, trajectories)
+        demonstrations = [model.margins(t) for t in split.ground.trajectories]
+    chosen_backbone, stages, backbone_rule = _choose_backbone(
+        kept, model.predicates, backbone, grounded.domain, demonstrations)
     if local_horizon is None:
         chosen_rule = horizon_rule or ("largest" if grounded.domain == "locomotion"
                                        else "all_but_backbone")
@@ -189,10 +224,9 @@ def build_reward(
                                               note=f"s_i = 1 ({locomotion_preset.table})")
                   for r in local}
     else:
-        split = recorded_split(grounded, trajectories)
         bank = v2s.Bank([grounded_formula(r) for r in local], predicates=model.predicates)
-        rolled = [bank.rolling(model.margins(t), window=local_horizon, semantics=smooth)
-                  for t in split.ground.trajectories]
+        rolled = [bank.rolling(margins, window=local_horizon, semantics=smooth)
+                  for margins in demonstrations]
         scales = {r.candidate_id: _scale(i, rolled, scale_quantile, r.candidate_id)
                   for i, r in enumerate(local)}
     given = dict(locomotion_preset.weights if locomotion_preset else {})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,9 +11,15 @@ from test_grounding_synthetic import pushcube_like, trot_like
 
 import video2stl as v2s
 from video2stl.datasets import TrajectorySet
-from video2stl.filtering import filter_bank
+from video2stl.filtering import filter_bank, recorded_split
 from video2stl.grounding import GroundedBank, GroundingError, MarginModel, ground_bank, preset
-from video2stl.reward import DEFAULT_SCALE_QUANTILE, TwoTimescaleReward, build_reward, evaluate_reward
+from video2stl.reward import (
+    BACKBONE_RULE,
+    DEFAULT_SCALE_QUANTILE,
+    TwoTimescaleReward,
+    build_reward,
+    evaluate_reward,
+)
 
 BANK = {
     "near": "F_[0,H_task](Near(effector,object))",
@@ -235,6 +242,33 @@ def test_named_backbone_and_errors(filtered: GroundedBank, data: TrajectorySet) 
         build_reward(filtered, data, lambda_progress=-1.0)
     with pytest.raises(GroundingError, match="unknown candidates"):
         build_reward(filtered, data, weights={"nope": 1.0})
+
+
+STACKCUBE = Path(__file__).resolve().parents[2] / "results/maniskill/stackcube"
+
+
+def test_backbone_is_the_sequence_the_experts_complete_last() -> None:
+    """Sec. 4.6.2: the backbone follows the task's main progression. StackCube keeps two
+    3-stage sequences: phi2 (grasp, carry toward cube B, at cube B) has the longer span, phi4
+    (on cube B, released, static) is the one a demonstration completes last."""
+    bank_path, data_path = STACKCUBE / "grounded_bank.json", STACKCUBE / "experts.h5"
+    if not data_path.exists():
+        pytest.skip(f"{data_path} is not committed")
+    grounded, data = GroundedBank.load(bank_path), TrajectorySet.load(data_path)
+    spans = {f.candidate_id: f.span for f in grounded.kept}
+    assert spans["phi2"] > spans["phi4"]
+    ground = recorded_split(grounded, data).ground.trajectories
+
+    def completion(backbone: str) -> float:
+        rewarded = build_reward(grounded, data, backbone=backbone)
+        assert rewarded.reward is not None and rewarded.reward.num_stages == 3
+        shares = [(np.argmax(e.stage == 3) + 1) / len(e.stage) if np.any(e.stage == 3) else 0.0
+                  for e in evaluate_reward(rewarded, ground)]
+        return float(np.median(shares))
+
+    assert completion("phi4") > completion("phi2")
+    chosen = build_reward(grounded, data).reward
+    assert chosen is not None and chosen.backbone == "phi4" and chosen.backbone_rule == BACKBONE_RULE
 
 
 def test_reward_input_errors(rewarded: GroundedBank, filtered: GroundedBank) -> None:
