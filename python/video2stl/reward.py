@@ -77,20 +77,21 @@ def _completion(
 ) -> float:
     """Median over the demonstrations (margins ``[T, P]`` each) of the share of the
     demonstration that has passed when the prefix monitor first reaches stage ``stages``
-    (``(t + 1) / T``; 0 for a demonstration that never reaches it)."""
-    monitor = v2s.PrefixMonitor.from_formula(grounded_formula(record), num_envs=1,
+    (``(t + 1) / T``; 0 for a demonstration that never reaches it). All demonstrations run
+    as the envs of one monitor, the shorter ones padded with their last sample: the monitor
+    is causal, so the padding cannot change a stage reached before a demonstration's end."""
+    if not demonstrations:
+        return 0.0
+    lengths = np.array([len(m) for m in demonstrations])
+    monitor = v2s.PrefixMonitor.from_formula(grounded_formula(record),
+                                             num_envs=len(demonstrations),
                                              predicates=list(predicates))
-    shares = []
-    for margins in demonstrations:
-        monitor.reset()
-        share = 0.0
-        for t, row in enumerate(margins):
-            monitor.step(row[None])
-            if int(monitor.stage[0]) == stages:
-                share = (t + 1) / len(margins)
-                break
-        shares.append(share)
-    return float(np.median(shares)) if shares else 0.0
+    reached = np.zeros(len(demonstrations))
+    for t in range(int(lengths.max())):
+        monitor.step(np.stack([m[min(t, len(m) - 1)] for m in demonstrations]))
+        first = (reached == 0.0) & (t < lengths) & (np.asarray(monitor.stage) == stages)
+        reached[first] = (t + 1) / lengths[first]
+    return float(np.median(reached))
 
 
 BACKBONE_RULE = ("most stages, then the latest median completion on D_ground, then the longest "
@@ -193,6 +194,8 @@ def build_reward(
             raise GroundingError(f"{name} must be finite and >= 0, got {value}")
     spans = {r.candidate_id: r.span or 0 for r in kept}
     model = MarginModel.from_artifact(grounded)
+    # D_ground's margins feed the data scales (banks without a locomotion preset) and the
+    # automatic backbone choice (manipulation); a preset bank needs neither.
     demonstrations: list[FloatArray] = []
     if grounded.preset is None or (backbone is None and grounded.domain != "locomotion"):
         split = recorded_split(grounded, trajectories)
