@@ -26,7 +26,7 @@ from video2stl.mjx.brax_compat import device_put_replicated, install
 from video2stl.mjx.evaluate import Rollouts, rollout_metrics, summarise
 from video2stl.mjx.joystick_env import JoystickConfig, JoystickEnv
 from video2stl.mjx.ppo_settings import PPOSettings
-from video2stl.mjx.train import CHECKPOINT, PROGRESS, branch, load_params, train
+from video2stl.mjx.train import BEST, CHECKPOINT, PROGRESS, branch, keep_best, load_params, train
 
 CHUNK = 8 * 5 * 4
 """Env steps of one PPO update of the tiny settings (batch 8 x unroll 5 x 4 minibatches)."""
@@ -40,7 +40,7 @@ def test_ppo_checkpoints_and_resumes(tmp_path: Path) -> None:
     settings = PPOSettings(num_timesteps=3 * CHUNK, num_envs=8, batch_size=8, unroll_length=5,
                            num_minibatches=4, num_updates_per_batch=1, episode_length=20,
                            policy_hidden=(16, 16), value_hidden=(16, 16),
-                           checkpoint_every=CHUNK, run_evals=False)
+                           checkpoint_every=CHUNK, num_eval_envs=2)
     run_dir = tmp_path / "run"
     lines: list[str] = []
     first = train(env, settings, run_dir, max_seconds=0.0, log=lines.append)
@@ -65,6 +65,9 @@ def test_ppo_checkpoints_and_resumes(tmp_path: Path) -> None:
     assert progress["finished"] and len(progress["runs"]) == 2
     assert progress["runs"][1]["started_env_steps"] == CHUNK
     assert all(s > 0 for run in progress["runs"] for s in run["brax_env_steps_per_second"])
+    best, meta = load_params(run_dir / BEST)
+    assert meta["env_steps"] == progress["best"]["env_steps"] > 0
+    assert np.isfinite(progress["best"]["eval_reward"])
     with pytest.raises(ValueError, match="trained with spec_weight None; this run asks for 0.0"):
         train(env, replace(settings, num_timesteps=4 * CHUNK), run_dir,
               extra_progress={"spec_weight": 0.0}, log=lines.append)
@@ -77,6 +80,20 @@ def test_ppo_checkpoints_and_resumes(tmp_path: Path) -> None:
     assert all(jax.tree_util.tree_leaves(same))
     with pytest.raises(ValueError, match="already holds a run"):
         branch(run_dir / CHECKPOINT, tmp_path / "ablation")
+
+
+def test_best_chunk_is_the_highest_training_eval_reward(tmp_path: Path) -> None:
+    progress: dict[str, Any] = {"env_steps": 0, "runs": []}
+    checkpoint = tmp_path / CHECKPOINT
+    for steps, reward, kept in [(10, float("nan"), False), (20, 5.0, True), (30, 7.5, True),
+                                (40, 7.5, False), (50, -1.0, False), (60, 9.0, True)]:
+        checkpoint.write_bytes(f"params at {steps}".encode())
+        assert keep_best(tmp_path, progress, steps, reward) is kept
+        best = progress["best"] if "best" in progress else None
+        if kept:
+            assert best == {"env_steps": steps, "eval_reward": reward}
+        assert (tmp_path / BEST).exists() == (best is not None)
+    assert (tmp_path / BEST).read_bytes() == b"params at 60"
 
 
 def test_settings_reject_inconsistent_batches() -> None:

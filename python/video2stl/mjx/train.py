@@ -14,7 +14,11 @@ across runs (Brax's ``restore_params`` restores parameters only). Every run uses
 Brax bakes the randomised systems into the compiled programs as constants, so with an unchanged
 seed a resumed run finds them in JAX's persistent compilation cache
 (``JAX_COMPILATION_CACHE_DIR``) instead of compiling again. TensorBoard logs go to
-``RUN_DIR/tensorboard``. For the STL reward, :func:`stl_step_share` measures the STL term's
+``RUN_DIR/tensorboard``. Brax's training evaluation scores every saved chunk; the one with the
+highest eval episode reward so far is copied to ``RUN_DIR/best.pkl`` and recorded as
+``progress["best"]`` (env steps, eval reward), so a run whose last chunk regressed can still be
+evaluated at its best (chunks saved before a run directory had ``best.pkl`` are not among the
+candidates). For the STL reward, :func:`stl_step_share` measures the STL term's
 share of the env step time by timing the jitted, vmapped env step with and without it.
 """
 
@@ -42,11 +46,12 @@ from brax.training.agents.ppo import train as ppo
 from video2stl.mjx import brax_compat
 from video2stl.mjx.joystick_env import FRAME_SIZE, JoystickEnv, domain_randomize
 from video2stl.mjx.ppo_settings import PPOSettings
-from video2stl.spec.atomic_io import open_atomic, write_json_atomic
+from video2stl.spec.atomic_io import open_atomic, write_bytes_atomic, write_json_atomic
 
 brax_compat.install()  # brax looks jax.device_put_replicated up at call time
 
 CHECKPOINT = "checkpoint.pkl"
+BEST = "best.pkl"
 PROGRESS = "progress.json"
 RUN_IDENTITY = ("reward", "spec_weight")
 """Run-record keys a resumed run must share with the runs before it in the same directory."""
@@ -120,6 +125,18 @@ def _settings_fields(record: Mapping[str, Any]) -> dict[str, Any]:
     for name in ("policy_hidden", "value_hidden"):
         values[name] = tuple(values[name])
     return values
+
+
+def keep_best(run_dir: Path, progress: dict[str, Any], env_steps: int, reward: float) -> bool:
+    """Copy ``run_dir``'s checkpoint (just saved at ``env_steps``) to :data:`BEST` and record it
+    in ``progress["best"]`` when its training eval ``reward`` beats the best kept so far; a
+    non-finite reward (no evaluation) never does. Returns whether it was kept."""
+    best = progress.get("best")
+    if not math.isfinite(reward) or (best is not None and reward <= float(best["eval_reward"])):
+        return False
+    write_bytes_atomic(run_dir / BEST, (run_dir / CHECKPOINT).read_bytes())
+    progress["best"] = {"env_steps": env_steps, "eval_reward": reward}
+    return True
 
 
 def _read_progress(run_dir: Path) -> dict[str, Any]:
@@ -221,6 +238,8 @@ def train(
             f"env-steps/s {scalars.get('training/sps', float('nan')):,.0f}  "
             f"wall {time.monotonic() - started:.0f}s")
         writer.flush()
+        if step > 0 and keep_best(root, progress, total, reward):
+            write_json_atomic(root / PROGRESS, progress | {"runs": [*progress["runs"], run_record]})
         if step > 0 and time.monotonic() - started > max_seconds:
             raise _BudgetReached
 
