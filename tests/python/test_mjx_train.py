@@ -65,7 +65,7 @@ def test_ppo_checkpoints_and_resumes(tmp_path: Path) -> None:
     assert progress["finished"] and len(progress["runs"]) == 2
     assert progress["runs"][1]["started_env_steps"] == CHUNK
     assert all(s > 0 for run in progress["runs"] for s in run["brax_env_steps_per_second"])
-    best, meta = load_params(run_dir / BEST)
+    _, meta = load_params(run_dir / BEST)
     assert meta["env_steps"] == progress["best"]["env_steps"] > 0
     assert np.isfinite(progress["best"]["eval_reward"])
     with pytest.raises(ValueError, match="trained with spec_weight None; this run asks for 0.0"):
@@ -89,7 +89,7 @@ def test_best_chunk_is_the_highest_training_eval_reward(tmp_path: Path) -> None:
                                 (40, 7.5, False), (50, -1.0, False), (60, 9.0, True)]:
         checkpoint.write_bytes(f"params at {steps}".encode())
         assert keep_best(tmp_path, progress, steps, reward) is kept
-        best = progress["best"] if "best" in progress else None
+        best = progress.get("best")
         if kept:
             assert best == {"env_steps": steps, "eval_reward": reward}
         assert (tmp_path / BEST).exists() == (best is not None)

@@ -213,6 +213,9 @@ def train(
     prior_wall = float(progress.get("wall_seconds", 0.0))
     state: dict[str, Any] = {"steps": 0, "sps": []}
 
+    def save_progress() -> None:
+        write_json_atomic(root / PROGRESS, progress | {"runs": [*progress["runs"], run_record]})
+
     def on_params(step: int, make_policy: Any, params: Params) -> None:
         if step == 0:
             return
@@ -223,7 +226,7 @@ def train(
         state["steps"] = step
         progress["env_steps"] = total
         progress["wall_seconds"] = prior_wall + time.monotonic() - started
-        write_json_atomic(root / PROGRESS, progress | {"runs": [*progress["runs"], run_record]})
+        save_progress()
 
     def on_progress(step: int, metrics: Mapping[str, Any]) -> None:
         total = done_steps + step
@@ -239,7 +242,7 @@ def train(
             f"wall {time.monotonic() - started:.0f}s")
         writer.flush()
         if step > 0 and keep_best(root, progress, total, reward):
-            write_json_atomic(root / PROGRESS, progress | {"runs": [*progress["runs"], run_record]})
+            save_progress()
         if step > 0 and time.monotonic() - started > max_seconds:
             raise _BudgetReached
 
