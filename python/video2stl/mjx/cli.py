@@ -1,4 +1,4 @@
-"""``video2stl brax train|eval|experts`` (paper Sec. 5.1 on MuJoCo MJX with Brax PPO).
+"""``video2stl brax train|eval|seeds|experts`` (paper Sec. 5.1 on MuJoCo MJX with Brax PPO).
 
 * ``video2stl brax train --run-dir DIR [--reward heuristic|stl --bank GROUNDED.json]`` — PPO
   with the paper's settings towards ``--num-timesteps``, resuming from ``DIR/checkpoint.pkl``;
@@ -7,6 +7,8 @@
   the evaluation protocol; writes ``NAME.json``, ``NAME.md``, ``NAME_params.pkl`` (normaliser and
   policy), ``comparison.png`` (every method in ``RESULTS_DIR``) and, with ``--video``, an MP4.
 * ``video2stl brax experts --checkpoint CKPT -o experts.h5`` — the trot-expert trajectories.
+* ``video2stl brax seeds A.json B.json ... [-o TABLE.md] [--json OUT.json]`` — evaluations of
+  one method trained with different seeds, as mean ± std over seeds per commanded velocity.
 
 ``--model barkour`` (default) loads Barkour vb through ``--menagerie`` or ``$MENAGERIE_ROOT``;
 ``--model quadruped`` the project's own model; anything else is read as an MJCF path.
@@ -144,6 +146,7 @@ def _eval(args: argparse.Namespace) -> int:
         write_table,
         write_video,
     )
+    from video2stl.mjx.seeds import seed_fields
     from video2stl.mjx.train import load_params, make_inference, save_params
     from video2stl.spec.atomic_io import write_json_atomic
 
@@ -161,7 +164,7 @@ def _eval(args: argparse.Namespace) -> int:
     record = {
         "method": args.method, "env": "barkour_joystick", "model": str(_model(args) or
                                                                       "video2stl quadruped"),
-        "env_steps": int(meta.get("env_steps", 0)), "seed": args.seed,
+        "env_steps": int(meta.get("env_steps", 0)), **seed_fields(meta, args.seed),
         "episodes_per_velocity": args.rollouts, "steps_per_episode": args.steps,
         "warmup_steps": args.warmup, "reward_mode": meta.get("reward_mode"),
         "ppo_settings": meta.get("settings"), "results": result_records(results),
@@ -192,6 +195,23 @@ def _eval(args: argparse.Namespace) -> int:
         write_video(args.video, env, recorded[vx].qpos[0, :frames])
         print(f"video of v_cmd {vx} -> {args.video}")
     print(f"eval: {out / (args.method + '.json')}")
+    return EXIT_OK
+
+
+def _seeds(args: argparse.Namespace) -> int:
+    from video2stl.mjx.seeds import aggregate_seeds, load_seed_evaluation, seeds_record, seeds_table
+    from video2stl.spec.atomic_io import write_json_atomic, write_text_atomic
+
+    aggregate = aggregate_seeds([load_seed_evaluation(path) for path in args.files])
+    text = seeds_table(aggregate)
+    if args.output is None:
+        print(text, end="")
+    else:
+        write_text_atomic(args.output, text)
+        print(f"seeds: {args.output}")
+    if args.json is not None:
+        write_json_atomic(args.json, seeds_record(aggregate))
+        print(f"seeds: {args.json}")
     return EXIT_OK
 
 
@@ -243,7 +263,7 @@ def _run(body: Any, args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    """Add ``brax`` with its ``train``, ``eval`` and ``experts`` sub-commands."""
+    """Add ``brax`` with its ``train``, ``eval``, ``seeds`` and ``experts`` sub-commands."""
     defaults = PPOSettings()
     brax = subparsers.add_parser("brax", help="Brax PPO on MJX Barkour (Sec. 5.1)",
                                  description=__doc__,
@@ -287,6 +307,13 @@ def register(subparsers: Any) -> None:
     evaluate.add_argument("--video-velocity", type=float, default=1.6)
     evaluate.add_argument("--video-seconds", type=float, default=6.0)
     evaluate.set_defaults(func=lambda a: _run(_eval, a))
+
+    seeds = commands.add_parser("seeds", help="several seeds' evaluations as mean ± std")
+    seeds.add_argument("files", nargs="+", type=Path,
+                       help="evaluation JSONs of one method, one per training seed")
+    seeds.add_argument("-o", "--output", type=Path, help="Markdown file (default: stdout)")
+    seeds.add_argument("--json", type=Path, help="also write the aggregate as JSON")
+    seeds.set_defaults(func=lambda a: _run(_seeds, a))
 
     experts = commands.add_parser("experts", help="trot-expert trajectories (dataset format)")
     _common(experts)
