@@ -99,6 +99,9 @@ def test_bad_files_name_the_key(tmp_path: Path) -> None:
     bad.write_text(json.dumps(data))
     with pytest.raises(ValueError, match=r"results\[1\]\.cot_mean: expected a number"):
         load_seed_evaluation(bad)
+    no_steps = _evaluation(tmp_path, "c", 0, [1.0] * 3, [1.0] * 3, env_steps=None)
+    with pytest.raises(ValueError, match=r"c\.json: env_steps must be an integer, got None"):
+        load_seed_evaluation(no_steps)
     with pytest.raises(FileNotFoundError, match="missing.json"):
         load_seed_evaluation(tmp_path / "missing.json")
 

@@ -143,9 +143,12 @@ def load_seed_evaluation(path: str | os.PathLike[str]) -> SeedEvaluation:
                 raise ValueError(f"{at}.{key}: expected a number, got {value!r}")
             values[key] = float(value)
         rows.append(values)
+    env_steps = _require(data, "env_steps", where)
+    if not isinstance(env_steps, int) or isinstance(env_steps, bool):
+        raise ValueError(f"{where}: env_steps must be an integer, got {env_steps!r}")
     protocol = tuple((key, _require(data, key, where)) for key in PROTOCOL_KEYS)
     return SeedEvaluation(where, str(_require(data, "method", where)), int(settings["seed"]),
-                          int(_require(data, "env_steps", where)), protocol, tuple(rows))
+                          env_steps, protocol, tuple(rows))
 
 
 def aggregate_seeds(evaluations: Sequence[SeedEvaluation]) -> SeedAggregate:
