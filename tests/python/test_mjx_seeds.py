@@ -12,6 +12,7 @@ from video2stl.cli import main
 from video2stl.mjx.seeds import (
     aggregate_seeds,
     load_seed_evaluation,
+    load_seeds_record,
     seed_fields,
     seeds_record,
     seeds_table,
@@ -124,3 +125,50 @@ def test_seed_fields_hold_the_training_and_the_evaluation_seed() -> None:
     assert seed_fields({"settings": {"seed": 1}}, 0) == {"seed": 1, "eval_seed": 0}
     assert seed_fields({}, 4) == {"seed": None, "eval_seed": 4}
     assert seed_fields({"settings": None}, 2) == {"seed": None, "eval_seed": 2}
+
+
+def test_a_written_aggregate_reads_back_equal(tmp_path: Path) -> None:
+    a = _evaluation(tmp_path, "a", 0, [1.0] * 3, [2.0, 1.0, 1.2])
+    b = _evaluation(tmp_path, "b", 1, [1.0, 1.0, 0.0], [2.0, 1.0, float("nan")])
+    agg = aggregate_seeds([load_seed_evaluation(a), load_seed_evaluation(b)])
+    out = tmp_path / "agg.json"
+    out.write_text(json.dumps(seeds_record(agg), allow_nan=False))
+    back = load_seeds_record(out)
+    assert back.method == agg.method and back.seeds == agg.seeds
+    assert back.env_steps == agg.env_steps and back.files == agg.files
+    assert back.commands == agg.commands
+
+
+def test_a_bad_aggregate_names_the_key(tmp_path: Path) -> None:
+    a = _evaluation(tmp_path, "a", 0, [1.0] * 3, [1.0] * 3)
+    record = seeds_record(aggregate_seeds([load_seed_evaluation(a)]))
+    bad = tmp_path / "bad.json"
+    record["results"][1]["cot"]["mean"] = None
+    bad.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"bad\.json: results\[1\]\.cot\.mean: expected a number "
+                                         r"over 1 seeds"):
+        load_seeds_record(bad)
+    record["results"][1]["cot"]["mean"] = 1.0
+    record["env_steps"] = [1000, 2000]
+    bad.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"bad\.json: seeds and env_steps must be equally long"):
+        load_seeds_record(bad)
+
+
+def test_cli_plots_several_methods_and_refuses_an_evaluation_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    aggregates = []
+    for method in ("heuristic", "locomotion_qwen"):
+        files = [str(_evaluation(tmp_path, f"{method}{seed}", seed, [1.0] * 3,
+                                 [1.0 + seed, 1.1, 1.2], method=method)) for seed in (0, 1)]
+        out = tmp_path / f"{method}_seeds.json"
+        assert main(["brax", "seeds", *files, "-o", str(tmp_path / "t.md"), "--json",
+                     str(out)]) == 0
+        aggregates.append(str(out))
+    png = tmp_path / "plot.png"
+    assert main(["brax", "seeds-plot", *aggregates, "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*.tmp.png"))
+    evaluation = tmp_path / "heuristic0.json"
+    assert main(["brax", "seeds-plot", str(evaluation), "-o", str(png)]) == 2
+    assert "heuristic0.json: missing key 'seeds'" in capsys.readouterr().err

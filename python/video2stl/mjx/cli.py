@@ -1,4 +1,4 @@
-"""``video2stl brax train|eval|seeds|experts`` (paper Sec. 5.1 on MuJoCo MJX with Brax PPO).
+"""``video2stl brax train|eval|seeds|seeds-plot|experts`` (paper Sec. 5.1 on MuJoCo MJX with Brax PPO).
 
 * ``video2stl brax train --run-dir DIR [--reward heuristic|stl --bank GROUNDED.json]`` — PPO
   with the paper's settings towards ``--num-timesteps``, resuming from ``DIR/checkpoint.pkl``;
@@ -9,6 +9,8 @@
 * ``video2stl brax experts --checkpoint CKPT -o experts.h5`` — the trot-expert trajectories.
 * ``video2stl brax seeds A.json B.json ... [-o TABLE.md] [--json OUT.json]`` — evaluations of
   one method trained with different seeds, as mean ± std over seeds per commanded velocity.
+* ``video2stl brax seeds-plot A_SEEDS.json B_SEEDS.json ... -o PLOT.png`` — several methods'
+  aggregates (``seeds --json``) in one figure, success and CoT, beside the paper's figures.
 
 ``--model barkour`` (default) loads Barkour vb through ``--menagerie`` or ``$MENAGERIE_ROOT``;
 ``--model quadruped`` the project's own model; anything else is read as an MJCF path.
@@ -215,6 +217,14 @@ def _seeds(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _seeds_plot(args: argparse.Namespace) -> int:
+    from video2stl.mjx.seeds import load_seeds_record, write_seeds_plot
+
+    aggregates = [load_seeds_record(path) for path in args.files]
+    print(f"seeds plot: {write_seeds_plot(args.output, aggregates)}")
+    return EXIT_OK
+
+
 def _experts(args: argparse.Namespace) -> int:
     from video2stl.mjx.experts import collect_experts
     from video2stl.mjx.train import load_params, make_inference
@@ -263,7 +273,8 @@ def _run(body: Any, args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    """Add ``brax`` with its ``train``, ``eval``, ``seeds`` and ``experts`` sub-commands."""
+    """Add ``brax`` with its ``train``, ``eval``, ``seeds``, ``seeds-plot`` and ``experts``
+    sub-commands."""
     defaults = PPOSettings()
     brax = subparsers.add_parser("brax", help="Brax PPO on MJX Barkour (Sec. 5.1)",
                                  description=__doc__,
@@ -314,6 +325,12 @@ def register(subparsers: Any) -> None:
     seeds.add_argument("-o", "--output", type=Path, help="Markdown file (default: stdout)")
     seeds.add_argument("--json", type=Path, help="also write the aggregate as JSON")
     seeds.set_defaults(func=lambda a: _run(_seeds, a))
+
+    seeds_plot = commands.add_parser("seeds-plot", help="methods' seed aggregates in one figure")
+    seeds_plot.add_argument("files", nargs="+", type=Path,
+                            help="aggregates written by `brax seeds --json`, one per method")
+    seeds_plot.add_argument("-o", "--output", type=Path, required=True, help="PNG file")
+    seeds_plot.set_defaults(func=lambda a: _run(_seeds_plot, a))
 
     experts = commands.add_parser("experts", help="trot-expert trajectories (dataset format)")
     _common(experts)

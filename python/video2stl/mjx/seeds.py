@@ -12,6 +12,10 @@ The files must describe the same experiment: one method, the same commanded velo
 same protocol (rollouts, steps, warm-up, reset noise) and distinct training seeds. The training
 seed is read from the file's ``ppo_settings.seed`` (the settings the policy was trained with).
 The env steps may differ (runs stopped where machine time ran out); the table lists each seed's.
+
+:func:`load_seeds_record` reads such an aggregate back from its JSON (``brax seeds --json``) and
+:func:`write_seeds_plot` draws several methods' aggregates in one figure: success and CoT per
+command, mean ± std over seeds, beside the paper's figures at 400M steps.
 """
 
 from __future__ import annotations
@@ -237,6 +241,118 @@ def seeds_record(aggregate: SeedAggregate) -> dict[str, Any]:
                      "forward_velocity": _spread_record(c.forward_velocity)}
                     for c in aggregate.commands],
     }
+
+
+def _spread_from(record: Any, where: str) -> Spread:
+    if not isinstance(record, dict):
+        raise ValueError(f"{where}: expected an object with mean, std and seeds")
+    n = _require(record, "seeds", where)
+    if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+        raise ValueError(f"{where}.seeds: expected a count of seeds, got {n!r}")
+    values = []
+    for key in ("mean", "std"):
+        value = _require(record, key, where)
+        if value is None and n == 0:
+            values.append(float("nan"))
+        elif isinstance(value, (int, float)) and not isinstance(value, bool) and n > 0:
+            values.append(float(value))
+        else:
+            raise ValueError(f"{where}.{key}: expected a number over {n} seeds "
+                             f"(null only over 0), got {value!r}")
+    return Spread(values[0], values[1], n)
+
+
+def load_seeds_record(path: str | os.PathLike[str]) -> SeedAggregate:
+    """Read an aggregate written by :func:`seeds_record`; the error names the file and key."""
+    source = Path(path)
+    if not source.is_file():
+        raise FileNotFoundError(f"seeds file {str(source)!r} does not exist")
+    try:
+        data = json.loads(source.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{source}: not JSON ({exc})") from exc
+    where = str(source)
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a JSON object, got {type(data).__name__}")
+    seeds = _require(data, "seeds", where)
+    env_steps = _require(data, "env_steps", where)
+    integers = all(isinstance(v, int) and not isinstance(v, bool) for v in [*seeds, *env_steps]) \
+        if isinstance(seeds, list) and isinstance(env_steps, list) else False
+    if not integers or not seeds or len(seeds) != len(env_steps):
+        raise ValueError(f"{where}: seeds and env_steps must be equally long, non-empty lists "
+                         f"of integers, got {seeds!r} and {env_steps!r}")
+    results = _require(data, "results", where)
+    if not isinstance(results, list) or not results:
+        raise ValueError(f"{where}: results must be a non-empty list of per-command records")
+    commands = []
+    for index, row in enumerate(results):
+        at = f"{where}: results[{index}]"
+        if not isinstance(row, dict):
+            raise ValueError(f"{at}: expected an object")
+        command = _require(row, "command", at)
+        if not isinstance(command, (int, float)) or isinstance(command, bool):
+            raise ValueError(f"{at}.command: expected a number, got {command!r}")
+        commands.append(CommandAggregate(
+            float(command), *(_spread_from(_require(row, key, at), f"{at}.{key}")
+                              for key in ("success", "survival", "cot", "forward_velocity"))))
+    files = data.get("files", [])
+    protocol = data.get("protocol", {})
+    return SeedAggregate(str(_require(data, "method", where)), tuple(seeds), tuple(env_steps),
+                         tuple(str(f) for f in files) if isinstance(files, list) else (),
+                         tuple(protocol.items()) if isinstance(protocol, dict) else (),
+                         tuple(commands))
+
+
+def _steps_label(env_steps: Sequence[int]) -> str:
+    return " / ".join(f"{steps / 1e6:.1f}M" for steps in env_steps)
+
+
+def write_seeds_plot(path: str | os.PathLike[str],
+                     aggregates: Sequence[SeedAggregate]) -> Path:
+    """Success (%) and CoT against the command, mean ± std over seeds, one colour per method;
+    the paper's figures for the same method (Table ``locomotion_main_results``) dashed."""
+    if not aggregates:
+        raise ValueError("no seed aggregates to plot")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    figure, axes = plt.subplots(1, 2, figsize=(11, 3.9))
+    for index, aggregate in enumerate(aggregates):
+        colour = f"C{index}"
+        v = [c.command for c in aggregate.commands]
+        label = (f"{aggregate.method}, {len(aggregate.seeds)} seeds "
+                 f"({_steps_label(aggregate.env_steps)})")
+        axes[0].errorbar(v, [100 * c.success.mean for c in aggregate.commands],
+                         yerr=[100 * c.success.std for c in aggregate.commands], marker="o",
+                         capsize=3, color=colour, label=label)
+        axes[1].errorbar(v, [c.cot.mean for c in aggregate.commands],
+                         yerr=[c.cot.std for c in aggregate.commands], marker="o", capsize=3,
+                         color=colour, label=label)
+        column = PAPER_COLUMNS.get(aggregate.method)
+        paper = PAPER_LOCOMOTION.get(column, {}) if column else {}
+        cited = [(c, paper[round(c, 2)]) for c in v if round(c, 2) in paper]
+        if cited:
+            for axis, pick in ((axes[0], 0), (axes[1], 1)):
+                axis.plot([c for c, _ in cited], [row[pick] for _, row in cited],
+                          linestyle="--", marker="x", color=colour, alpha=0.7,
+                          label=f"paper: {column}, 400M")
+    for axis, label in zip(axes, ("success (%)", "cost of transport"), strict=True):
+        axis.set_xlabel("commanded v_x (m/s)")
+        axis.set_ylabel(label)
+        axis.grid(alpha=0.3)
+    axes[0].set_ylim(-5, 105)
+    axes[1].legend(fontsize=7)
+    figure.suptitle("mean ± std over training seeds", fontsize=9)
+    figure.tight_layout()
+    temporary = target.with_name(f".{target.name}.tmp.png")
+    figure.savefig(temporary, dpi=120)
+    plt.close(figure)
+    os.replace(temporary, target)
+    return target
 
 
 def seed_fields(meta: Mapping[str, Any], eval_seed: int) -> dict[str, int | None]:
