@@ -18,7 +18,6 @@ written atomically.
 
 from __future__ import annotations
 
-import io
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -31,7 +30,7 @@ from video2stl.datasets import Trajectory, TrajectorySet
 from video2stl.filtering import recorded_split, robustness_on
 from video2stl.grounding.artifact import GroundedBank
 from video2stl.ranking import ranking_check
-from video2stl.spec.atomic_io import write_bytes_atomic, write_text_atomic
+from video2stl.spec.atomic_io import write_png_atomic, write_text_atomic
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -77,9 +76,7 @@ def _save(figure: Figure, path: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(figure)
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100)
-    write_bytes_atomic(path, buffer.getvalue())
+    write_png_atomic(path, figure, dpi=100)
     return path
 
 

@@ -8,7 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from video2stl.spec.atomic_io import open_atomic, write_json_atomic, write_text_atomic
+from video2stl.spec.atomic_io import (
+    open_atomic,
+    write_json_atomic,
+    write_png_atomic,
+    write_text_atomic,
+)
 
 
 def mode(path: Path) -> int:
@@ -42,3 +47,22 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path: Path) -> 
         raise RuntimeError("disk full")
     assert path.read_bytes() == b"old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.pt"]
+
+
+def test_a_figure_is_saved_whole_or_not_at_all(tmp_path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(2, 2))
+    figure.add_subplot().plot([0, 1], [1, 0])
+    path = tmp_path / "plots" / "curve.png"
+    write_png_atomic(path, figure, dpi=50)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    class Broken:
+        def savefig(self, handle: object, format: str, dpi: int) -> None:
+            raise ValueError("cannot draw")
+
+    with pytest.raises(ValueError, match="cannot draw"):
+        write_png_atomic(path, Broken())
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in path.parent.iterdir()) == ["curve.png"]

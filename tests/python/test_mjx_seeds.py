@@ -168,7 +168,7 @@ def test_cli_plots_several_methods_and_refuses_an_evaluation_file(
     png = tmp_path / "plot.png"
     assert main(["brax", "seeds-plot", *aggregates, "-o", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(tmp_path.glob(".*.tmp.png"))
+    assert not list(tmp_path.glob(".*.tmp"))
     evaluation = tmp_path / "heuristic0.json"
     assert main(["brax", "seeds-plot", str(evaluation), "-o", str(png)]) == 2
     assert "heuristic0.json: missing key 'seeds'" in capsys.readouterr().err

@@ -23,6 +23,7 @@ import torch
 
 from video2stl.maniskill.ppo import Agent
 from video2stl.maniskill.train import VectorEnv, read_progress, step_success
+from video2stl.spec.atomic_io import write_png_atomic
 
 EVAL_EPISODES = 128
 EVAL_SEED = 10_000
@@ -153,11 +154,8 @@ def plot_learning_curves(task: str, runs: Mapping[str, Path], out: Path) -> Path
     axes[0].set_ylabel("success rate")
     axes[0].legend()
     figure.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = out.with_name(f".{out.name}.tmp.png")
-    figure.savefig(temporary, dpi=120)
+    write_png_atomic(out, figure)
     plt.close(figure)
-    temporary.replace(out)
     return out
 
 

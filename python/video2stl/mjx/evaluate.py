@@ -33,7 +33,7 @@ import numpy.typing as npt
 
 from video2stl.mjx.joystick_env import JoystickEnv
 from video2stl.mjx.signals import mechanical_power, rotate_inverse
-from video2stl.spec.atomic_io import write_text_atomic
+from video2stl.spec.atomic_io import write_png_atomic, write_text_atomic
 
 EVAL_VELOCITIES = (0.3, 0.5, 0.7, 1.0, 1.3, 1.6, 1.9, 2.0, 2.1)
 """Commanded forward velocities (m/s) of the paper's Table "locomotion_main_results"."""
@@ -225,10 +225,8 @@ def write_plot(path: str | os.PathLike[str],
     axes[0].set_ylim(-5, 105)
     axes[2].legend(fontsize=8)
     figure.tight_layout()
-    temporary = target.with_name(f".{target.name}.tmp.png")
-    figure.savefig(temporary, dpi=120)
+    write_png_atomic(target, figure)
     plt.close(figure)
-    os.replace(temporary, target)
     return target
 
 

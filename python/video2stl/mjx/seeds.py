@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from video2stl.spec.atomic_io import write_png_atomic
+
 PROTOCOL_KEYS = ("episodes_per_velocity", "steps_per_episode", "warmup_steps", "init_joint_noise")
 """Keys of an evaluation file that must agree across the seeds of one table."""
 RESULT_KEYS = ("command", "survival", "success", "cot_mean", "forward_velocity_mean")
@@ -117,18 +119,23 @@ def _require(data: Mapping[str, Any], key: str, where: str) -> Any:
     return data[key]
 
 
-def load_seed_evaluation(path: str | os.PathLike[str]) -> SeedEvaluation:
-    """Read a ``video2stl brax eval`` file; the error names the file and the bad key."""
+def _read_object(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, Any], str]:
+    """The JSON object in ``path`` and the path as text; errors name the file."""
     source = Path(path)
     if not source.is_file():
-        raise FileNotFoundError(f"evaluation file {str(source)!r} does not exist")
+        raise FileNotFoundError(f"{kind} file {str(source)!r} does not exist")
     try:
         data = json.loads(source.read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"{source}: not JSON ({exc})") from exc
     if not isinstance(data, dict):
         raise ValueError(f"{source}: expected a JSON object, got {type(data).__name__}")
-    where = str(source)
+    return data, str(source)
+
+
+def load_seed_evaluation(path: str | os.PathLike[str]) -> SeedEvaluation:
+    """Read a ``video2stl brax eval`` file; the error names the file and the bad key."""
+    data, where = _read_object(path, "evaluation")
     settings = _require(data, "ppo_settings", where)
     if not isinstance(settings, dict) or not isinstance(settings.get("seed"), int):
         raise ValueError(f"{where}: ppo_settings.seed is missing, so the training seed is unknown")
@@ -264,16 +271,7 @@ def _spread_from(record: Any, where: str) -> Spread:
 
 def load_seeds_record(path: str | os.PathLike[str]) -> SeedAggregate:
     """Read an aggregate written by :func:`seeds_record`; the error names the file and key."""
-    source = Path(path)
-    if not source.is_file():
-        raise FileNotFoundError(f"seeds file {str(source)!r} does not exist")
-    try:
-        data = json.loads(source.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{source}: not JSON ({exc})") from exc
-    where = str(source)
-    if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected a JSON object, got {type(data).__name__}")
+    data, where = _read_object(path, "seeds")
     seeds = _require(data, "seeds", where)
     env_steps = _require(data, "env_steps", where)
     integers = all(isinstance(v, int) and not isinstance(v, bool) for v in [*seeds, *env_steps]) \
@@ -348,10 +346,8 @@ def write_seeds_plot(path: str | os.PathLike[str],
     axes[1].legend(fontsize=7)
     figure.suptitle("mean ± std over training seeds", fontsize=9)
     figure.tight_layout()
-    temporary = target.with_name(f".{target.name}.tmp.png")
-    figure.savefig(temporary, dpi=120)
+    write_png_atomic(target, figure)
     plt.close(figure)
-    os.replace(temporary, target)
     return target
 
 

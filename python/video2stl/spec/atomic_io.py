@@ -69,6 +69,14 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     return write_bytes_atomic(path, text.encode("utf-8"))
 
 
+def write_png_atomic(path: str | os.PathLike[str], figure: Any, dpi: int = 120) -> Path:
+    """Save a matplotlib figure (anything with ``savefig(file, format=, dpi=)``) as a PNG at
+    ``path`` atomically; returns the path."""
+    with open_atomic(path) as handle:
+        figure.savefig(handle, format="png", dpi=dpi)
+    return Path(path)
+
+
 def dumps_json(data: Any) -> str:
     """The JSON text every artifact uses: two-space indent, non-ASCII kept, final newline."""
     return json.dumps(data, indent=2, ensure_ascii=False) + "\n"
