@@ -72,3 +72,12 @@ def test_table_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert out.read_text().startswith("| task | method |")
     assert main(["maniskill", "table", "--root", str(tmp_path / "missing")]) == 2
     assert "no such folder" in capsys.readouterr().err
+
+
+def test_the_committed_results_make_one_table() -> None:
+    # Every evaluation committed under results/maniskill must group without a clash (two files
+    # of one method, seed and budget would be refused), so the command works on this repository.
+    root = Path(__file__).resolve().parents[2] / "results" / "maniskill"
+    rows = collect_rows(root)
+    assert {row.task for row in rows} >= {"pushcube", "stackcube", "placesphere", "liftpegupright"}
+    assert "| stackcube | stackcube_phi4 | 640,000 |" in results_table(rows)
