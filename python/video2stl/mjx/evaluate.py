@@ -205,8 +205,6 @@ def write_plot(path: str | os.PathLike[str],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
     figure, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     for name, results in runs.items():
         v = [r.command for r in results]
@@ -225,7 +223,7 @@ def write_plot(path: str | os.PathLike[str],
     axes[0].set_ylim(-5, 105)
     axes[2].legend(fontsize=8)
     figure.tight_layout()
-    write_png_atomic(target, figure)
+    target = write_png_atomic(path, figure)
     plt.close(figure)
     return target
 

@@ -119,6 +119,14 @@ def _require(data: Mapping[str, Any], key: str, where: str) -> Any:
     return data[key]
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _is_integer(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 def _read_object(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, Any], str]:
     """The JSON object in ``path`` and the path as text; errors name the file."""
     source = Path(path)
@@ -150,12 +158,12 @@ def load_seed_evaluation(path: str | os.PathLike[str]) -> SeedEvaluation:
         values = {}
         for key in RESULT_KEYS:
             value = _require(row, key, at)
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
+            if not _is_number(value):
                 raise ValueError(f"{at}.{key}: expected a number, got {value!r}")
             values[key] = float(value)
         rows.append(values)
     env_steps = _require(data, "env_steps", where)
-    if not isinstance(env_steps, int) or isinstance(env_steps, bool):
+    if not _is_integer(env_steps):
         raise ValueError(f"{where}: env_steps must be an integer, got {env_steps!r}")
     protocol = tuple((key, _require(data, key, where)) for key in PROTOCOL_KEYS)
     return SeedEvaluation(where, str(_require(data, "method", where)), int(settings["seed"]),
@@ -254,14 +262,14 @@ def _spread_from(record: Any, where: str) -> Spread:
     if not isinstance(record, dict):
         raise ValueError(f"{where}: expected an object with mean, std and seeds")
     n = _require(record, "seeds", where)
-    if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+    if not _is_integer(n) or n < 0:
         raise ValueError(f"{where}.seeds: expected a count of seeds, got {n!r}")
     values = []
     for key in ("mean", "std"):
         value = _require(record, key, where)
         if value is None and n == 0:
             values.append(float("nan"))
-        elif isinstance(value, (int, float)) and not isinstance(value, bool) and n > 0:
+        elif _is_number(value) and n > 0:
             values.append(float(value))
         else:
             raise ValueError(f"{where}.{key}: expected a number over {n} seeds "
@@ -274,9 +282,9 @@ def load_seeds_record(path: str | os.PathLike[str]) -> SeedAggregate:
     data, where = _read_object(path, "seeds")
     seeds = _require(data, "seeds", where)
     env_steps = _require(data, "env_steps", where)
-    integers = all(isinstance(v, int) and not isinstance(v, bool) for v in [*seeds, *env_steps]) \
-        if isinstance(seeds, list) and isinstance(env_steps, list) else False
-    if not integers or not seeds or len(seeds) != len(env_steps):
+    lists = isinstance(seeds, list) and isinstance(env_steps, list)
+    if not lists or not seeds or len(seeds) != len(env_steps) \
+            or not all(_is_integer(v) for v in [*seeds, *env_steps]):
         raise ValueError(f"{where}: seeds and env_steps must be equally long, non-empty lists "
                          f"of integers, got {seeds!r} and {env_steps!r}")
     results = _require(data, "results", where)
@@ -288,7 +296,7 @@ def load_seeds_record(path: str | os.PathLike[str]) -> SeedAggregate:
         if not isinstance(row, dict):
             raise ValueError(f"{at}: expected an object")
         command = _require(row, "command", at)
-        if not isinstance(command, (int, float)) or isinstance(command, bool):
+        if not _is_number(command):
             raise ValueError(f"{at}.command: expected a number, got {command!r}")
         commands.append(CommandAggregate(
             float(command), *(_spread_from(_require(row, key, at), f"{at}.{key}")
@@ -316,8 +324,6 @@ def write_seeds_plot(path: str | os.PathLike[str],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
     figure, axes = plt.subplots(1, 2, figsize=(11, 3.9))
     for index, aggregate in enumerate(aggregates):
         colour = f"C{index}"
@@ -346,7 +352,7 @@ def write_seeds_plot(path: str | os.PathLike[str],
     axes[1].legend(fontsize=7)
     figure.suptitle("mean ± std over training seeds", fontsize=9)
     figure.tight_layout()
-    write_png_atomic(target, figure)
+    target = write_png_atomic(path, figure)
     plt.close(figure)
     return target
 
