@@ -12,7 +12,8 @@
 #
 # Environment: CALL_SECONDS (stop starting work after this many seconds, default 540),
 # TRAIN_SECONDS (budget of one training run per call, default 230), WORKERS (env processes,
-# default: all cores), BENCH=1 to measure env-steps/s at 8/16/32 workers first.
+# default: all cores), BENCH=1 to measure env-steps/s at 8/16/32 workers first, TRAIN_ARGS (more
+# `maniskill train` arguments, e.g. "--num-envs 128 --num-steps 50 --seed 1").
 set -uo pipefail
 TASK=${1:?task}; shift
 OUT=${OUT:-out}
@@ -20,6 +21,7 @@ RUNS=${RUNS:-runs/maniskill}
 CALL_SECONDS=${CALL_SECONDS:-540}
 TRAIN_SECONDS=${TRAIN_SECONDS:-230}
 WORKERS=${WORKERS:-$(nproc)}
+read -r -a TRAIN_EXTRA <<< "${TRAIN_ARGS:-}"
 START=$SECONDS
 export PYTHONUNBUFFERED=1
 mkdir -p "$OUT" "$RUNS"
@@ -94,5 +96,5 @@ for spec in "$@"; do
   else args=(--reward stl --bank "${spec#*=}" --method "$method"); fi
   log "train $TASK $method for at most ${budget}s"
   "${V2S[@]}" maniskill train "$TASK" "${args[@]}" --num-workers "$WORKERS" --out "$RUNS" \
-    --resume auto --max-wall-seconds "$budget" --no-video 2>&1 | tee -a "$LOG"
+    --resume auto --max-wall-seconds "$budget" --no-video "${TRAIN_EXTRA[@]}" 2>&1 | tee -a "$LOG"
 done

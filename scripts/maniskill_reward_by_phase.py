@@ -10,6 +10,10 @@ mean local term, progress term and total reward per step for three phases:
 * ``success``: every step of a successful episode where the simulator's ``task_success`` is 1;
 * ``failed``: the steps of failed episodes from ``--start-steps`` on.
 
+``--per-formula`` adds, per phase, the mean normalised robustness ``tanh(rho_i / s_i)`` of every
+local formula (the summands of ``r_local``), to see which formulas hold the local term where it
+is. The dataset may also be a policy's rollouts (``scripts/maniskill_policy_rollouts.py``).
+
 Usage::
 
     python scripts/maniskill_reward_by_phase.py results/maniskill/pushcube/grounded_bank.json \
@@ -57,6 +61,8 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("bank", help="grounded bank with its reward (`video2stl filter`)")
     parser.add_argument("dataset", help="trajectories (HDF5, video2stl-trajectories format)")
     parser.add_argument("--start-steps", type=int, default=5)
+    parser.add_argument("--per-formula", action="store_true",
+                        help="also the mean tanh(rho_i / s_i) of every local formula per phase")
     args = parser.parse_args(argv)
     bank = GroundedBank.load(args.bank)
     trajectories = TrajectorySet.load(args.dataset)
@@ -71,7 +77,27 @@ def main(argv: Sequence[str]) -> int:
         cells = " | ".join(f"{_mean(rewards, phase_masks, f):+.3f}"
                            for f in ("local", "progress", "reward"))
         print(f"| {phase} | {count} | {cells} |")
+    if args.per_formula:
+        _print_per_formula(bank, rewards, masks)
     return 0
+
+
+def _print_per_formula(bank: GroundedBank, rewards: Sequence[EpisodeReward],
+                       masks: dict[str, list[np.ndarray]]) -> None:
+    spec = bank.reward
+    assert spec is not None
+    ids = list(spec.local)
+    scales = np.array([spec.scales[i].value for i in ids])
+    print()
+    print("| phase | " + " | ".join(ids) + " |")
+    print("|---|" + "---|" * len(ids))
+    for phase, phase_masks in masks.items():
+        rows = [np.tanh(r.robustness[m] / scales) for r, m in zip(rewards, phase_masks,
+                                                                   strict=True)]
+        pooled = np.concatenate(rows)
+        cells = (" | ".join(f"{v:+.3f}" for v in pooled.mean(axis=0)) if len(pooled)
+                 else " | ".join("–" for _ in ids))
+        print(f"| {phase} | {cells} |")
 
 
 if __name__ == "__main__":

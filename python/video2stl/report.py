@@ -245,8 +245,11 @@ def _reward(grounded: GroundedBank, data: TrajectorySet,
         f"Boltzmann(β_bool = {spec.beta_bool:g}, β_temporal = {spec.beta_temporal:g})"),
         f"- Backbone: {spec.backbone or 'none'}"
         + (f" with K = {spec.num_stages} stages" if spec.num_stages else "")
-        + f" ({spec.backbone_rule})", "",
+        + f" ({spec.backbone_rule})",
     ]
+    lines += [f"- {c} is left out of the local term: {reason}"
+              for c, reason in spec.excluded.items()]
+    lines += [""]
     lines += _table(("local formula", "scale s_i", "quantile", "trajectories", "samples", "weight",
                      "note"),
                     [(c, _number(spec.scales[c].value), _number(spec.scales[c].quantile),

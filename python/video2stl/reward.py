@@ -130,6 +130,22 @@ def _choose_backbone(
     return record, most, BACKBONE_RULE
 
 
+def _initially_satisfied(
+    candidates: Sequence[FormulaRecord], predicates: Sequence[str],
+    demonstrations: Sequence[FloatArray], semantics: v2s.Boltzmann,
+) -> dict[str, str]:
+    """The candidates whose robustness on the one-step window ``W_0`` (the first state alone)
+    is >= 0 on every demonstration (margins ``[T, P]`` each), with the reason recorded."""
+    if not demonstrations:
+        raise GroundingError("the initial-satisfaction rule needs D_ground trajectories")
+    bank = v2s.Bank([grounded_formula(r) for r in candidates], predicates=list(predicates))
+    first = np.stack([np.asarray(bank.rolling(margins[:1], window=0, semantics=semantics))[0]
+                      for margins in demonstrations])
+    return {r.candidate_id: (f"holds on the first state of all {len(demonstrations)} D_ground "
+                             f"trajectories (smallest rho_sp(W_0) = {first[:, i].min():.4g})")
+            for i, r in enumerate(candidates) if bool((first[:, i] >= 0.0).all())}
+
+
 HORIZON_RULES = ("all_but_backbone", "smallest", "largest")
 """Rules for ``H_local`` (Sec. 4.6.1 leaves it open): ``all_but_backbone`` — the largest span
 among the kept candidates other than the backbone, so every kept formula feeds the local or the
@@ -179,12 +195,17 @@ def build_reward(
     weights: Mapping[str, float] | None = None,
     semantics: v2s.Boltzmann | None = None,
     horizon_rule: str | None = None,
+    exclude_initially_satisfied: bool = False,
 ) -> GroundedBank:
     """A copy of the filtered ``grounded`` with its :class:`RewardRecord` (see module docs).
 
     ``horizon_rule`` picks ``H_local`` when ``local_horizon`` is not given (one of
     :data:`HORIZON_RULES`; default ``all_but_backbone`` for manipulation, ``largest`` for
-    locomotion).
+    locomotion). ``exclude_initially_satisfied`` leaves out of ``Phi_local`` every candidate
+    that the first state of every ``D_ground`` trajectory already satisfies (robustness >= 0 on
+    the one-step window ``W_0``): such a formula pays a policy that leaves the scene as it found
+    it as much as one that does the task, and penalises the contact the task needs
+    (docs/GROUNDING.md "Choices"). The excluded ids and the reason are recorded.
     """
     kept = grounded.kept
     if not kept:
@@ -197,7 +218,8 @@ def build_reward(
     # D_ground's margins feed the data scales (banks without a locomotion preset) and the
     # automatic backbone choice (manipulation); a preset bank needs neither.
     demonstrations: list[FloatArray] = []
-    if grounded.preset is None or (backbone is None and grounded.domain != "locomotion"):
+    if (grounded.preset is None or exclude_initially_satisfied
+            or (backbone is None and grounded.domain != "locomotion")):
         split = recorded_split(grounded, trajectories)
         demonstrations = [model.margins(t) for t in split.ground.trajectories]
     chosen_backbone, stages, backbone_rule = _choose_backbone(
@@ -219,6 +241,13 @@ def build_reward(
             f"{min(spans.values())}"
         )
     smooth = semantics or default_semantics(grounded)
+    excluded: dict[str, str] = {}
+    if exclude_initially_satisfied:
+        excluded = _initially_satisfied(local, model.predicates, demonstrations, smooth)
+        local = [r for r in local if r.candidate_id not in excluded]
+        if not local:
+            raise GroundingError(f"every local candidate ({sorted(excluded)}) holds on the first "
+                                 f"state of every D_ground trajectory: no local term is left")
     locomotion_preset = (preset(grounded.preset.name, grounded.preset.mode)
                          if grounded.preset is not None else None)
     if locomotion_preset is not None:
@@ -244,7 +273,7 @@ def build_reward(
         backbone_rule=backbone_rule, num_stages=stages, scales=scales,
         weights={r.candidate_id: float(given.get(r.candidate_id, 1.0)) for r in local},
         lambda_local=float(lambda_local), lambda_progress=float(lambda_progress),
-        beta_bool=smooth.beta_bool, beta_temporal=smooth.beta_temporal,
+        beta_bool=smooth.beta_bool, beta_temporal=smooth.beta_temporal, excluded=excluded,
     )
     if sum(record.weights.values()) <= 0.0:
         raise GroundingError("the local formulas' weights sum to 0")

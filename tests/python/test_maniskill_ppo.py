@@ -170,6 +170,33 @@ def _parameters(agent: Agent) -> list[torch.Tensor]:
     return [p.detach().clone() for p in agent.parameters()]
 
 
+def test_checkpoint_of_another_device_type_resumes_with_a_reseeded_action_generator(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = TrainConfig(task="PushCube-v1", reward_mode="native", num_envs=2, num_steps=4,
+                         total_steps=32, num_workers=1, ppo=PPOConfig(num_minibatches=2))
+    device = torch.device("cpu")
+    env = make_training_env(config, device)
+    try:
+        first = Trainer(config, env, device, tmp_path / "a")
+        first.collect()
+        first.update()
+        first.updates_done = 1
+        saved = _snapshot(first)
+        # A CUDA generator's state is 16 bytes (seed and offset); the CPU's is a Mersenne
+        # Twister state of 5056 bytes. A checkpoint written on the GPU machine holds the former.
+        saved["action_generator"] = torch.arange(16, dtype=torch.uint8)
+        second = Trainer(config, env, device, tmp_path / "b")
+        second.load_state_dict(saved)
+        expected = torch.Generator().manual_seed(config.seed * 1_000_003 + 1)
+        assert torch.equal(second.action_generator.get_state(), expected.get_state())
+        assert torch.equal(second.shuffle_generator.get_state(), saved["shuffle_generator"])
+        assert "re-seeded at update 1" in capsys.readouterr().out
+        for got, want in zip(_parameters(second.agent), _parameters(first.agent), strict=True):
+            assert torch.equal(got, want)
+    finally:
+        env.close()
+
+
 def test_resumed_trainer_computes_the_same_next_update(tmp_path: Path) -> None:
     config = TrainConfig(task="PushCube-v1", reward_mode="native", num_envs=4, num_steps=8,
                          total_steps=96, num_workers=2, ppo=PPOConfig(num_minibatches=4))

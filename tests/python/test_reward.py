@@ -68,6 +68,30 @@ def test_smallest_span_horizon_rule_is_still_available(filtered: GroundedBank,
         build_reward(filtered, data, horizon_rule="median")
 
 
+def test_initially_satisfied_candidates_leave_the_local_term(filtered: GroundedBank,
+                                                           data: TrajectorySet) -> None:
+    base = build_reward(filtered, data).reward
+    spec = build_reward(filtered, data, exclude_initially_satisfied=True).reward
+    assert base is not None and spec is not None and not base.excluded
+    # Independently: on a one-state window every F / G reduces to its body at t = 0, and the
+    # sign-preserving AND has the sign of the smallest atom, so a candidate of F, G and AND
+    # holds on the first state iff every atom it names holds there.
+    model = MarginModel.from_artifact(filtered)
+    split = recorded_split(filtered, data)
+    first = np.stack([model.margins(t)[0] for t in split.ground.trajectories])
+    records = {r.candidate_id: r for r in filtered.kept}
+    holds = {c for c in base.local
+             if (first[:, [i for i, p in enumerate(model.predicates)
+                           if p in records[c].formula]].min(axis=1) >= 0.0).all()}
+    assert holds == {"support"}
+    assert set(spec.excluded) == holds
+    assert spec.local == [c for c in base.local if c not in holds]
+    assert set(spec.scales) == set(spec.local) == set(spec.weights)
+    assert "first state of all" in spec.excluded["support"]
+    for c in spec.local:
+        assert spec.scales[c].value == base.scales[c].value
+
+
 def _random_margins(rng: np.random.Generator, steps: int, envs: int, columns: int) -> np.ndarray:
     return rng.normal(0.0, 0.05, (steps, envs, columns))
 

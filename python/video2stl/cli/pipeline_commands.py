@@ -120,7 +120,8 @@ def _filter_and_reward(args: argparse.Namespace, grounded: GroundedBank,
                             backbone=args.backbone, lambda_local=args.lambda_local,
                             lambda_progress=args.lambda_progress,
                             scale_quantile=args.scale_quantile,
-                            horizon_rule=args.horizon_rule), None
+                            horizon_rule=args.horizon_rule,
+                            exclude_initially_satisfied=args.exclude_initially_satisfied), None
     except GroundingError as exc:
         return filtered, str(exc)
 
@@ -144,6 +145,8 @@ def _filter(args: argparse.Namespace) -> int:
     assert result.reward is not None
     print(f"reward: local {result.reward.local} (H_local = {result.reward.local_horizon}), "
           f"backbone {result.reward.backbone}")
+    for candidate, reason in result.reward.excluded.items():
+        print(f"  {candidate} left out of the local term: {reason}")
     return EXIT_OK
 
 
@@ -156,7 +159,8 @@ def _report(args: argparse.Namespace) -> int:
         defaults = argparse.Namespace(alpha=None, warmup_steps=None, window=None,
                                       local_horizon=None, backbone=None, lambda_local=1.0,
                                       lambda_progress=1.0,
-                                      scale_quantile=DEFAULT_SCALE_QUANTILE, horizon_rule=None)
+                                      scale_quantile=DEFAULT_SCALE_QUANTILE, horizon_rule=None,
+                                      exclude_initially_satisfied=False)
         grounded, problem = _filter_and_reward(defaults, grounded, data)
         if problem is not None:
             print(f"no reward section: {problem}", file=sys.stderr)
@@ -193,6 +197,9 @@ def _add_filter_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--horizon-rule", choices=HORIZON_RULES,
                        help="H_local rule when --local-horizon is not given (manipulation: "
                        "all_but_backbone; locomotion: largest)")
+    group.add_argument("--exclude-initially-satisfied", action="store_true",
+                       help="leave out of the local term every candidate that the first state "
+                       "of every D_ground trajectory already satisfies")
     group.add_argument("--backbone", help="candidate id of the long-horizon backbone")
     group.add_argument("--lambda-local", type=float, default=1.0, help="lambda_L (1)")
     group.add_argument("--lambda-progress", type=float, default=1.0, help="lambda_P (1)")

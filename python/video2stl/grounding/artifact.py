@@ -156,6 +156,9 @@ class RewardRecord(BaseModel):
     lambda_progress: float
     beta_bool: float = Field(gt=0.0)
     beta_temporal: float = Field(gt=0.0)
+    excluded: dict[str, str] = Field(default_factory=dict)
+    """Kept candidates left out of ``local`` by a rule, with the reason (e.g. initially
+    satisfied, :func:`video2stl.reward.build_reward`)."""
 
 
 class DatasetRecord(BaseModel):

@@ -320,6 +320,18 @@ class Trainer:
             "git_commit": self.git_commit,
         }
 
+    def _restore_action_generator(self, saved: torch.Tensor) -> None:
+        """The action-noise generator from a checkpoint. A generator's state is specific to its
+        device type (CUDA's is 16 bytes, the CPU's 5056): a run that moves between a GPU and a
+        CPU machine re-seeds it from the seed and the update count instead, so its action noise
+        from here on differs from that of a run that stayed on one device type."""
+        if saved.numel() == self.action_generator.get_state().numel():
+            self.action_generator.set_state(saved)
+            return
+        self.action_generator.manual_seed(self.config.seed * 1_000_003 + self.updates_done)
+        echo(f"resume: the checkpoint's action-noise generator is of another device type than "
+             f"{self.action_generator.device.type}; re-seeded at update {self.updates_done}")
+
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         if state.get("version") != CHECKPOINT_VERSION:
             raise ValueError(f"checkpoint version {state.get('version')!r} is not "
@@ -333,10 +345,10 @@ class Trainer:
                              f"change)")
         self.agent.load_state_dict(state["agent"])
         self.optimizer.load_state_dict(state["optimizer"])
-        self.action_generator.set_state(state["action_generator"])
         self.shuffle_generator.set_state(state["shuffle_generator"])
         self.global_step = int(state["global_step"])
         self.updates_done = int(state["updates_done"])
+        self._restore_action_generator(state["action_generator"])
         self.wall_seconds = float(state["wall_seconds"])
         self.env_seconds = float(state["env_seconds"])
         self.reward_seconds_base = float(state["reward_seconds"]) - reward_seconds(self.env)
