@@ -23,6 +23,7 @@ from video2stl.maniskill.ppo import Agent, PPOConfig, compute_gae
 from video2stl.maniskill.train import (
     TrainConfig,
     Trainer,
+    VectorEnv,
     load_policy,
     read_progress,
     step_success,
@@ -170,6 +171,15 @@ def _parameters(agent: Agent) -> list[torch.Tensor]:
     return [p.detach().clone() for p in agent.parameters()]
 
 
+def _after_one_update(config: TrainConfig, env: VectorEnv, device: torch.device,
+                      run_dir: Path) -> Trainer:
+    trainer = Trainer(config, env, device, run_dir)
+    trainer.collect()
+    trainer.update()
+    trainer.updates_done = 1
+    return trainer
+
+
 def test_checkpoint_of_another_device_type_resumes_with_a_reseeded_action_generator(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     config = TrainConfig(task="PushCube-v1", reward_mode="native", num_envs=2, num_steps=4,
@@ -177,10 +187,7 @@ def test_checkpoint_of_another_device_type_resumes_with_a_reseeded_action_genera
     device = torch.device("cpu")
     env = make_training_env(config, device)
     try:
-        first = Trainer(config, env, device, tmp_path / "a")
-        first.collect()
-        first.update()
-        first.updates_done = 1
+        first = _after_one_update(config, env, device, tmp_path / "a")
         saved = _snapshot(first)
         # A CUDA generator's state is 16 bytes (seed and offset); the CPU's is a Mersenne
         # Twister state of 5056 bytes. A checkpoint written on the GPU machine holds the former.
@@ -205,10 +212,7 @@ def test_resumed_trainer_computes_the_same_next_update(tmp_path: Path) -> None:
     torch.set_num_threads(1)  # as train() does on CPU: the two workers take the cores
     env = make_training_env(config, device)
     try:
-        first = Trainer(config, env, device, tmp_path / "a")
-        first.collect()
-        first.update()
-        first.updates_done = 1
+        first = _after_one_update(config, env, device, tmp_path / "a")
         saved = _snapshot(first)
         obs_before = first.obs.clone()
         first_episodes = copy.deepcopy(first.episodes)
