@@ -86,12 +86,8 @@ def main(argv: Sequence[str]) -> int:
         with torch.no_grad():
             for _ in range(steps):
                 observation = obs.to(dtype=torch.float32)
-                mean = agent.mean_action(observation)
-                if args.sample:
-                    std = torch.exp(agent.actor_logstd.expand_as(mean))
-                    action = mean + std * torch.randn(mean.shape, generator=generator)
-                else:
-                    action = mean
+                action = (agent.sample(observation, generator)[0] if args.sample
+                          else agent.mean_action(observation))
                 obs, _, _, _, info = env.step(torch.clamp(action, low, high))
                 history.append(_rows(info["stl_signals"]))
     finally:
