@@ -12,7 +12,9 @@ mean local term, progress term and total reward per step for three phases:
 
 ``--per-formula`` adds, per phase, the mean normalised robustness ``tanh(rho_i / s_i)`` of every
 local formula (the summands of ``r_local``), to see which formulas hold the local term where it
-is. The dataset may also be a policy's rollouts (``scripts/maniskill_policy_rollouts.py``).
+is. ``--motion`` adds what the object and the gripper did (medians over the episodes), to tell a
+policy that leaves the object alone from one that handles it. The dataset may also be a policy's
+rollouts (``scripts/maniskill_policy_rollouts.py``).
 
 Usage::
 
@@ -63,6 +65,8 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--start-steps", type=int, default=5)
     parser.add_argument("--per-formula", action="store_true",
                         help="also the mean tanh(rho_i / s_i) of every local formula per phase")
+    parser.add_argument("--motion", action="store_true",
+                        help="also how the object and the gripper moved (medians over episodes)")
     args = parser.parse_args(argv)
     bank = GroundedBank.load(args.bank)
     trajectories = TrajectorySet.load(args.dataset)
@@ -79,7 +83,53 @@ def main(argv: Sequence[str]) -> int:
         print(f"| {phase} | {count} | {cells} |")
     if args.per_formula:
         _print_per_formula(bank, rewards, masks)
+    if args.motion:
+        _print_motion(motion_summary(trajectories))
     return 0
+
+
+MOTION_SIGNALS = ("object_pos", "effector_pos", "grasped", "goal_pos")
+
+
+def motion_summary(trajectories: TrajectorySet) -> dict[str, float]:
+    """Medians over the episodes of how the object and the gripper moved, in mm and %.
+
+    Per episode: the closest effector-to-object distance, the share of steps with the grasp
+    flag above 0.5, the object's largest rise above its first height, its planar displacement
+    from the first to the last step, and its closest distance to the goal position.
+    """
+    per_episode: dict[str, list[float]] = {
+        "closest effector-object (mm)": [], "steps grasped (%)": [],
+        "largest rise (mm)": [], "planar displacement (mm)": [], "closest to goal (mm)": []}
+    grasping = 0
+    for index, trajectory in enumerate(trajectories.trajectories):
+        missing = [n for n in MOTION_SIGNALS if n not in trajectory.signals]
+        if missing:
+            raise SystemExit(f"trajectory {index} has no signal {', '.join(missing)}: "
+                             "--motion needs " + ", ".join(MOTION_SIGNALS))
+        obj = np.asarray(trajectory.signals["object_pos"])
+        effector = np.asarray(trajectory.signals["effector_pos"])
+        grasped = np.asarray(trajectory.signals["grasped"]).reshape(-1) > 0.5
+        goal = np.asarray(trajectory.signals["goal_pos"])
+        per_episode["closest effector-object (mm)"].append(
+            1e3 * float(np.linalg.norm(obj - effector, axis=1).min()))
+        per_episode["steps grasped (%)"].append(100.0 * float(grasped.mean()))
+        per_episode["largest rise (mm)"].append(1e3 * float(obj[:, 2].max() - obj[0, 2]))
+        per_episode["planar displacement (mm)"].append(
+            1e3 * float(np.linalg.norm(obj[-1, :2] - obj[0, :2])))
+        per_episode["closest to goal (mm)"].append(
+            1e3 * float(np.linalg.norm(obj - goal, axis=1).min()))
+        grasping += bool(grasped.any())
+    summary = {name: float(np.median(values)) for name, values in per_episode.items()}
+    summary["episodes with a grasp (%)"] = 100.0 * grasping / len(trajectories.trajectories)
+    return summary
+
+
+def _print_motion(summary: dict[str, float]) -> None:
+    print()
+    print("| " + " | ".join(summary) + " |")
+    print("|" + "---|" * len(summary))
+    print("| " + " | ".join(f"{v:.1f}" for v in summary.values()) + " |")
 
 
 def _print_per_formula(bank: GroundedBank, rewards: Sequence[EpisodeReward],

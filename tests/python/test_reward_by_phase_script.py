@@ -1,0 +1,63 @@
+"""The motion summary of scripts/maniskill_reward_by_phase.py (``--motion``)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from video2stl.datasets import Trajectory, TrajectorySet
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def by_phase() -> ModuleType:
+    spec = importlib.util.spec_from_file_location(
+        "maniskill_reward_by_phase", REPO / "scripts" / "maniskill_reward_by_phase.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _episode(object_pos: np.ndarray, effector_pos: np.ndarray, grasped: np.ndarray) -> Trajectory:
+    steps = len(object_pos)
+    return Trajectory(signals={"object_pos": object_pos, "effector_pos": effector_pos,
+                               "grasped": grasped,
+                               "goal_pos": np.tile([0.3, 0.0, 0.02], (steps, 1))},
+                      success=False, dt=0.05)
+
+
+def test_motion_summary_tells_a_left_object_from_a_handled_one(by_phase: ModuleType) -> None:
+    still = np.tile([0.0, 0.0, 0.02], (4, 1))
+    hover = np.tile([0.0, 0.0, 0.06], (4, 1))
+    carried = np.array([[0.0, 0.0, 0.02], [0.0, 0.0, 0.05], [0.1, 0.0, 0.05], [0.2, 0.0, 0.02]])
+    left = _episode(still, hover, np.zeros(4))
+    handled = _episode(carried, carried + [0.0, 0.0, 0.005], np.array([0.0, 1.0, 1.0, 0.0]))
+    alone = by_phase.motion_summary(TrajectorySet([left]))
+    assert alone["closest effector-object (mm)"] == pytest.approx(40.0)
+    assert alone["steps grasped (%)"] == 0.0
+    assert alone["largest rise (mm)"] == 0.0
+    assert alone["planar displacement (mm)"] == 0.0
+    assert alone["closest to goal (mm)"] == pytest.approx(300.0)
+    assert alone["episodes with a grasp (%)"] == 0.0
+    both = by_phase.motion_summary(TrajectorySet([left, handled, handled]))
+    assert both["closest effector-object (mm)"] == pytest.approx(5.0)
+    assert both["steps grasped (%)"] == pytest.approx(50.0)
+    assert both["largest rise (mm)"] == pytest.approx(30.0)
+    assert both["planar displacement (mm)"] == pytest.approx(200.0)
+    assert both["closest to goal (mm)"] == pytest.approx(100.0)
+    assert both["episodes with a grasp (%)"] == pytest.approx(200.0 / 3.0)
+
+
+def test_motion_summary_names_the_missing_signal(by_phase: ModuleType) -> None:
+    episode = Trajectory(signals={"object_pos": np.zeros((3, 3)), "effector_pos": np.zeros((3, 3)),
+                                  "grasped": np.zeros(3)}, success=False, dt=0.05)
+    with pytest.raises(SystemExit, match="trajectory 0 has no signal goal_pos"):
+        by_phase.motion_summary(TrajectorySet([episode]))
