@@ -1,5 +1,6 @@
 """Suite-wide pytest hooks: a skipped test fails the run unless it is marked as needing an
-optional stack (issue 9, section 3), so a missing test dependency cannot pass silently.
+optional stack (issue 9, section 3), so a missing test dependency cannot pass silently. Also the
+``load_script`` fixture, which imports one of ``scripts/*.py`` as a module.
 
 Tests marked ``maniskill`` or ``mjx`` may skip where mani-skill/Vulkan or jax/brax/mujoco are
 not installed; any other skip (an ``importorskip`` of a ``test`` extra, a missing data file) is
@@ -8,9 +9,15 @@ reported and makes pytest exit with status 1.
 
 from __future__ import annotations
 
-from collections.abc import Generator
+import importlib.util
+import sys
+from collections.abc import Callable, Generator
+from pathlib import Path
+from types import ModuleType
 
 import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 ALLOWED_SKIP_MARKERS = ("maniskill", "mjx")
 
@@ -36,3 +43,18 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if _unexpected and exitstatus == pytest.ExitCode.OK:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+@pytest.fixture(scope="session")
+def load_script() -> Callable[[str], ModuleType]:
+    """``load_script(name)`` imports ``scripts/<name>.py`` once and returns the module."""
+    def load(name: str) -> ModuleType:
+        if name in sys.modules:
+            return sys.modules[name]
+        spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module  # dataclasses look their module up while being built
+        spec.loader.exec_module(module)
+        return module
+    return load

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import math
-import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -67,15 +65,9 @@ def grounded() -> GroundedBank:
 
 
 @pytest.fixture(scope="module")
-def pusher_module() -> ModuleType:
+def pusher_module(load_script: Callable[[str], ModuleType]) -> ModuleType:
     """The scripted PushCube controller of scripts/generate_pushcube_dataset.py."""
-    spec = importlib.util.spec_from_file_location(
-        "generate_pushcube_dataset", REPO / "scripts" / "generate_pushcube_dataset.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up while being built
-    spec.loader.exec_module(module)
-    return module
+    return load_script("generate_pushcube_dataset")
 
 
 def single_env(task: str, max_episode_steps: int | None = None, **overrides: Any) -> Any:

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
+from collections.abc import Callable
 from types import ModuleType
 
 import numpy as np
@@ -12,18 +10,10 @@ import pytest
 
 from video2stl.datasets import Trajectory, TrajectorySet
 
-REPO = Path(__file__).resolve().parents[2]
-
 
 @pytest.fixture(scope="module")
-def by_phase() -> ModuleType:
-    spec = importlib.util.spec_from_file_location(
-        "maniskill_reward_by_phase", REPO / "scripts" / "maniskill_reward_by_phase.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+def by_phase(load_script: Callable[[str], ModuleType]) -> ModuleType:
+    return load_script("maniskill_reward_by_phase")
 
 
 def _episode(object_pos: np.ndarray, effector_pos: np.ndarray, grasped: np.ndarray) -> Trajectory:
