@@ -70,6 +70,8 @@ def main(argv: Sequence[str]) -> int:
     args = parser.parse_args(argv)
     bank = GroundedBank.load(args.bank)
     trajectories = TrajectorySet.load(args.dataset)
+    if not trajectories.trajectories:
+        raise SystemExit(f"{args.dataset} holds no trajectories: there is nothing to summarise")
     rewards = evaluate_reward(bank, trajectories.trajectories)
     masks = _phase_masks(trajectories, args.start_steps)
     print(f"{args.bank} on {args.dataset}: {sum(t.success for t in trajectories.trajectories)} "
@@ -98,6 +100,8 @@ def motion_summary(trajectories: TrajectorySet) -> dict[str, float]:
     flag above 0.5, the object's largest rise above its first height, its planar displacement
     from the first to the last step, and its closest distance to the goal position.
     """
+    if not trajectories.trajectories:
+        raise SystemExit("the dataset holds no trajectories: --motion has no episode to summarise")
     per_episode: dict[str, list[float]] = {
         "closest effector-object (mm)": [], "steps grasped (%)": [],
         "largest rise (mm)": [], "planar displacement (mm)": [], "closest to goal (mm)": []}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pathlib
 from collections.abc import Callable
 from types import ModuleType
 
@@ -9,6 +10,9 @@ import numpy as np
 import pytest
 
 from video2stl.datasets import Trajectory, TrajectorySet
+
+BANK = (pathlib.Path(__file__).resolve().parents[2] / "results" / "maniskill" / "pushcube"
+        / "grounded_bank.json")
 
 
 @pytest.fixture(scope="module")
@@ -51,3 +55,15 @@ def test_motion_summary_names_the_missing_signal(by_phase: ModuleType) -> None:
                                   "grasped": np.zeros(3)}, success=False, dt=0.05)
     with pytest.raises(SystemExit, match="trajectory 0 has no signal goal_pos"):
         by_phase.motion_summary(TrajectorySet([episode]))
+
+
+def test_motion_summary_refuses_an_empty_dataset(by_phase: ModuleType) -> None:
+    with pytest.raises(SystemExit, match="no trajectories"):
+        by_phase.motion_summary(TrajectorySet([]))
+
+
+def test_an_empty_rollout_file_is_named(by_phase: ModuleType, tmp_path: pathlib.Path) -> None:
+    dataset = tmp_path / "empty_rollouts.h5"
+    TrajectorySet([]).save(dataset)
+    with pytest.raises(SystemExit, match="empty_rollouts.h5 holds no trajectories"):
+        by_phase.main([str(BANK), str(dataset), "--motion"])
