@@ -249,7 +249,7 @@ def write_video(path: str | os.PathLike[str], env: JoystickEnv, qpos: npt.ArrayL
                 data.qpos[:] = row
                 mujoco.mj_forward(model, data)
                 renderer.update_scene(data, camera=camera)
-                writer.append_data(renderer.render())  # type: ignore[attr-defined]
+                writer.append_data(renderer.render())
     finally:
         renderer.close()
     os.replace(temporary, target)
