@@ -3,8 +3,8 @@
 The grounded reward is judged on expert data before training (``video2stl report``,
 ``scripts/maniskill_reward_by_phase.py``); what PPO actually optimises is the reward along the
 policy's own episodes. This script runs ``--episodes`` envs of the task for its training episode
-length (``TaskSpec.train_episode_steps``, terminations ignored so every episode has the same
-length), records the signals of every visited state exactly as the expert collector does (the
+length (``TaskSpec.train_episode_steps``; ``--steps`` for another, terminations ignored so every
+episode has the same length), records the signals of every visited state exactly as the expert collector does (the
 reset state, then each post-action state; ``video2stl.maniskill.signals``), and writes them in the
 ``video2stl-trajectories`` format. ``success`` is ManiSkill's success at any step. Any grounded
 bank can then be evaluated on the rollouts offline (``maniskill_reward_by_phase.py
@@ -60,18 +60,23 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--seed", type=int, default=20_000,
                         help="first reset seed (disjoint from training and evaluation seeds)")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="steps per episode (default: the task's training episode length; "
+                             "ManiSkill's registered length, e.g. 50, is the evaluation's)")
     parser.add_argument("--sample", action="store_true",
                         help="sample actions from the policy, as in training (default: its mean)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         raise SystemExit(f"--episodes must be >= 1, got {args.episodes}")
+    if args.steps is not None and args.steps < 1:
+        raise SystemExit(f"--steps must be >= 1, got {args.steps}")
     spec = task_spec(args.task)
     device = torch.device("cpu")
     agent, record = load_policy(args.policy, device)
     if record["config"]["task"] != spec.env_id:
         raise SystemExit(f"{args.policy} was trained on {record['config']['task']}, "
                          f"not {spec.env_id}")
-    steps = spec.train_episode_steps
+    steps = spec.train_episode_steps if args.steps is None else args.steps
     dt = _control_timestep(spec.env_id)
     env = CpuVectorEnv(spec.env_id, args.episodes, min(args.workers, args.episodes),
                        seed=args.seed, ignore_terminations=True, device=device,

@@ -25,6 +25,7 @@ from video2stl.grounding.artifact import GroundedBank
 from video2stl.grounding.manipulation import up_component
 from video2stl.grounding.pipeline import ground_bank
 from video2stl.grounding.registry import groundable_predicates
+from video2stl.maniskill.peg import audit_upright, peg_tilt, peg_tipping_angle
 from video2stl.maniskill.reward_wrapper import STLRewardWrapper
 from video2stl.maniskill.signals import (
     STANDARD_NAMES,
@@ -192,6 +193,32 @@ def test_liftpeg_support_goal_and_tilt_follow_the_peg_pose() -> None:
         assert upright["support_z"][0] == pytest.approx(0.12, abs=1e-6)
         assert _planar(upright["object_pos"], upright["goal_pos"]) < 1e-6
         assert upright["goal_pos"][0, 2] == pytest.approx(0.12)
+    env.close()
+
+
+def test_liftpeg_maniskill_success_admits_a_tilted_peg() -> None:
+    """ManiSkill's LiftPegUpright success bounds the XYZ-Euler z angle and the height, not the
+    tilt: a peg held 27 deg off vertical at the standing height passes it; the audit's tilt
+    bound (the tipping angle) does not."""
+    from mani_skill.utils.geometry import rotation_conversions
+
+    env = single_env("LiftPegUpright-v1")
+    env.reset(seed=4)
+    base = env.unwrapped
+    euler = torch.tensor([[1.1, 0.67, math.pi / 2]], dtype=torch.float64)
+    quat = rotation_conversions.matrix_to_quaternion(
+        rotation_conversions.euler_angles_to_matrix(euler, "XYZ"))[0].tolist()
+    p = base.peg.pose.p[0].tolist()
+    _teleport(base.peg, [p[0], p[1], 0.12], quat)
+    tilted = signals_from_env("LiftPegUpright-v1", env)
+    assert tilted["task_success"][0] == 1.0
+    tilt = float(peg_tilt(tilted["object_quat"])[0])
+    assert math.degrees(tilt) == pytest.approx(27.0, abs=0.1)
+    assert tilt > peg_tipping_angle()
+    steps = Trajectory(signals={"object_quat": np.repeat(tilted["object_quat"], 2, axis=0),
+                                "task_success": np.ones(2)}, success=True, dt=0.05)
+    audit = audit_upright([steps])
+    assert (audit.maniskill_once, audit.upright_once) == (1, 0)
     env.close()
 
 

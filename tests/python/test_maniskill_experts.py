@@ -18,7 +18,7 @@ from video2stl.filtering import filter_bank
 from video2stl.grounding import GroundingConfig, GroundingError, ground_bank
 from video2stl.grounding.manipulation import RestingMaximum, SettledSamples
 from video2stl.grounding.predicates import Atom
-from video2stl.maniskill.peg import tipping_angle
+from video2stl.maniskill.peg import audit_upright, peg_tilt, tipping_angle
 from video2stl.maniskill.planned_experts import PANDA_JOINT_VEL_LIMITS
 from video2stl.maniskill.tasks import TASKS, task_spec
 from video2stl.ranking import padded, ranking_check, roc_auc
@@ -160,6 +160,48 @@ def test_upright_tolerance_can_be_capped_at_the_tipping_angle() -> None:
     assert median < loose
     with pytest.raises(ValueError):
         tipping_angle(0.0, 0.025)
+
+
+def _peg_episode(tilts_deg: list[float], success: list[float]) -> Trajectory:
+    """A peg episode whose body x axis tilts ``tilts_deg`` from vertical in the x-z plane."""
+    half = np.radians(90.0 - np.asarray(tilts_deg)) / 2.0  # about world y, from body x = world x
+    quat = np.stack([np.cos(half), np.zeros_like(half), -np.sin(half), np.zeros_like(half)], axis=1)
+    flags = np.asarray(success, dtype=np.float64)
+    return Trajectory(signals={"object_quat": quat, "task_success": flags},
+                      success=bool(flags[1:].max(initial=0.0) > 0.5), dt=0.05)
+
+
+def test_peg_tilt_reads_either_end_up() -> None:
+    assert math.degrees(float(peg_tilt([1.0, 0.0, 0.0, 0.0]))) == pytest.approx(90.0)
+    c = math.sqrt(0.5)
+    assert float(peg_tilt([c, 0.0, -c, 0.0])) == pytest.approx(0.0, abs=1e-7)  # x up
+    assert float(peg_tilt([c, 0.0, c, 0.0])) == pytest.approx(0.0, abs=1e-7)  # x down
+    assert np.degrees(peg_tilt(_peg_episode([25.0, 5.0], [0, 0]).signals["object_quat"])) == (
+        pytest.approx([25.0, 5.0]))
+    with pytest.raises(ValueError, match=r"\[\.\.\., 4\]"):
+        peg_tilt([1.0, 0.0, 0.0])
+
+
+def test_upright_audit_counts_success_with_the_tilt_bounded() -> None:
+    bound = math.radians(11.77)
+    episodes = [
+        _peg_episode([90, 40, 25, 30], [0, 1, 1, 0]),  # success only while tilted: ManiSkill once
+        _peg_episode([90, 30, 8, 3], [0, 1, 1, 1]),  # tilted first, upright at the end
+        _peg_episode([3, 90, 90, 90], [1, 0, 0, 0]),  # the reset row is not an evaluated state
+    ]
+    audit = audit_upright(episodes, bound)
+    assert (audit.episodes, audit.maniskill_once, audit.maniskill_at_end) == (3, 2, 1)
+    assert (audit.upright_once, audit.upright_at_end) == (1, 1)
+    assert (audit.success_steps, audit.tilted_steps) == (5, 3)
+    assert math.degrees(audit.tilt_median) == pytest.approx(25.0)
+    assert math.degrees(audit.tilt_max) == pytest.approx(40.0)
+    with pytest.raises(ValueError, match="object_quat"):
+        audit_upright([Trajectory(signals={"task_success": np.zeros(3)}, success=False, dt=0.05)],
+                      bound)
+    with pytest.raises(ValueError, match="max_tilt"):
+        audit_upright(episodes, -0.1)
+    with pytest.raises(ValueError, match="no trajectories"):
+        audit_upright([], bound)
 
 
 @pytest.mark.maniskill

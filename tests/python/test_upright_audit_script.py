@@ -1,0 +1,45 @@
+"""scripts/maniskill_upright_audit.py: ManiSkill's success beside success with the tilt bounded."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from collections.abc import Callable
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from video2stl.datasets import Trajectory, TrajectorySet
+
+
+@pytest.fixture(scope="module")
+def audit(load_script: Callable[[str], ModuleType]) -> ModuleType:
+    return load_script("maniskill_upright_audit")
+
+
+def _held(tilt_deg: float, steps: int = 3) -> Trajectory:
+    """A peg held at ``tilt_deg`` from vertical, ManiSkill's success on every post-action state."""
+    half = math.radians(90.0 - tilt_deg) / 2.0
+    quat = np.tile([math.cos(half), 0.0, -math.sin(half), 0.0], (steps, 1))
+    return Trajectory(signals={"object_quat": quat,
+                               "task_success": np.r_[0.0, np.ones(steps - 1)]},
+                      success=True, dt=0.05)
+
+
+def test_audit_table_counts_both_successes(audit: ModuleType, tmp_path: pathlib.Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "rollouts.h5"
+    TrajectorySet([_held(25.0), _held(2.0)], meta={"task": "LiftPegUpright-v1",
+                                                   "policy_env_steps": 1_299_200}).save(path)
+    assert audit.main([str(path), "--max-tilt-deg", "11.77"]) == 0
+    row = capsys.readouterr().out.strip().splitlines()[-1]
+    assert row == ("| rollouts.h5 | 1,299,200 | 2 | 100.0 % (2) | 100.0 % (2) | 50.0 % (1) | "
+                   "50.0 % (1) | 2 of 4 | 13.5° / 25.0° |")
+
+
+def test_audit_refuses_another_task(audit: ModuleType, tmp_path: pathlib.Path) -> None:
+    path = tmp_path / "cube.h5"
+    TrajectorySet([_held(2.0)], meta={"task": "PushCube-v1"}).save(path)
+    with pytest.raises(SystemExit, match="task is 'PushCube-v1', not LiftPegUpright-v1"):
+        audit.main([str(path), "--max-tilt-deg", "11.77"])
