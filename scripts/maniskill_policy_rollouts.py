@@ -3,12 +3,12 @@
 The grounded reward is judged on expert data before training (``video2stl report``,
 ``scripts/maniskill_reward_by_phase.py``); what PPO actually optimises is the reward along the
 policy's own episodes. This script runs ``--episodes`` envs of the task for its training episode
-length (``TaskSpec.train_episode_steps``; ``--steps`` for another, terminations ignored so every
-episode has the same length), records the signals of every visited state exactly as the expert collector does (the
-reset state, then each post-action state; ``video2stl.maniskill.signals``), and writes them in the
-``video2stl-trajectories`` format. ``success`` is ManiSkill's success at any step. Any grounded
-bank can then be evaluated on the rollouts offline (``maniskill_reward_by_phase.py
---per-formula``).
+length (``TaskSpec.train_episode_steps``; ``--steps`` for another), terminations ignored so every
+episode has the same length, records the signals of every visited state exactly as the expert
+collector does (the reset state, then each post-action state; ``video2stl.maniskill.signals``),
+and writes them in the ``video2stl-trajectories`` format. ``success`` is ManiSkill's success at
+any step. Any grounded bank can then be evaluated on the rollouts offline
+(``maniskill_reward_by_phase.py --per-formula``).
 
 Usage::
 
