@@ -162,7 +162,7 @@ def test_upright_tolerance_can_be_capped_at_the_tipping_angle() -> None:
         tipping_angle(0.0, 0.025)
 
 
-def _peg_episode(tilts_deg: list[float], success: list[float]) -> Trajectory:
+def peg_episode(tilts_deg: list[float], success: list[float]) -> Trajectory:
     """A peg episode whose body x axis tilts ``tilts_deg`` from vertical in the x-z plane."""
     half = np.radians(90.0 - np.asarray(tilts_deg)) / 2.0  # about world y, from body x = world x
     quat = np.stack([np.cos(half), np.zeros_like(half), -np.sin(half), np.zeros_like(half)], axis=1)
@@ -176,7 +176,7 @@ def test_peg_tilt_reads_either_end_up() -> None:
     c = math.sqrt(0.5)
     assert float(peg_tilt([c, 0.0, -c, 0.0])) == pytest.approx(0.0, abs=1e-7)  # x up
     assert float(peg_tilt([c, 0.0, c, 0.0])) == pytest.approx(0.0, abs=1e-7)  # x down
-    assert np.degrees(peg_tilt(_peg_episode([25.0, 5.0], [0, 0]).signals["object_quat"])) == (
+    assert np.degrees(peg_tilt(peg_episode([25.0, 5.0], [0, 0]).signals["object_quat"])) == (
         pytest.approx([25.0, 5.0]))
     with pytest.raises(ValueError, match=r"\[\.\.\., 4\]"):
         peg_tilt([1.0, 0.0, 0.0])
@@ -185,9 +185,9 @@ def test_peg_tilt_reads_either_end_up() -> None:
 def test_upright_audit_counts_success_with_the_tilt_bounded() -> None:
     bound = math.radians(11.77)
     episodes = [
-        _peg_episode([90, 40, 25, 30], [0, 1, 1, 0]),  # success only while tilted: ManiSkill once
-        _peg_episode([90, 30, 8, 3], [0, 1, 1, 1]),  # tilted first, upright at the end
-        _peg_episode([3, 90, 90, 90], [1, 0, 0, 0]),  # the reset row is not an evaluated state
+        peg_episode([90, 40, 25, 30], [0, 1, 1, 0]),  # success only while tilted: ManiSkill once
+        peg_episode([90, 30, 8, 3], [0, 1, 1, 1]),  # tilted first, upright at the end
+        peg_episode([3, 90, 90, 90], [1, 0, 0, 0]),  # the reset row is not an evaluated state
     ]
     audit = audit_upright(episodes, bound)
     assert (audit.episodes, audit.maniskill_once, audit.maniskill_at_end) == (3, 2, 1)

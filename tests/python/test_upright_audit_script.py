@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 import pathlib
 from collections.abc import Callable
 from types import ModuleType
 
-import numpy as np
 import pytest
+from test_maniskill_experts import peg_episode
 
 from video2stl.datasets import Trajectory, TrajectorySet
 
@@ -18,13 +17,9 @@ def audit(load_script: Callable[[str], ModuleType]) -> ModuleType:
     return load_script("maniskill_upright_audit")
 
 
-def _held(tilt_deg: float, steps: int = 3) -> Trajectory:
-    """A peg held at ``tilt_deg`` from vertical, ManiSkill's success on every post-action state."""
-    half = math.radians(90.0 - tilt_deg) / 2.0
-    quat = np.tile([math.cos(half), 0.0, -math.sin(half), 0.0], (steps, 1))
-    return Trajectory(signals={"object_quat": quat,
-                               "task_success": np.r_[0.0, np.ones(steps - 1)]},
-                      success=True, dt=0.05)
+def _held(tilt_deg: float) -> Trajectory:
+    """A peg held at ``tilt_deg`` from vertical, ManiSkill's success on both post-action states."""
+    return peg_episode([tilt_deg] * 3, [0.0, 1.0, 1.0])
 
 
 def test_audit_table_counts_both_successes(audit: ModuleType, tmp_path: pathlib.Path,
