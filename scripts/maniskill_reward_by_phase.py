@@ -52,10 +52,11 @@ def _phase_masks(
     return masks
 
 
-def _mean(rewards: Sequence[EpisodeReward], masks: Sequence[np.ndarray], field: str) -> float:
+def _mean_cell(rewards: Sequence[EpisodeReward], masks: Sequence[np.ndarray], field: str) -> str:
+    """The phase's mean of ``field`` over its steps, or "–" for a phase without steps."""
     values = [getattr(r, field)[m] for r, m in zip(rewards, masks, strict=True)]
     pooled = np.concatenate(values)
-    return float(pooled.mean()) if pooled.size else float("nan")
+    return f"{float(pooled.mean()):+.3f}" if pooled.size else "–"
 
 
 def main(argv: Sequence[str]) -> int:
@@ -80,7 +81,7 @@ def main(argv: Sequence[str]) -> int:
     print("|---|---|---|---|---|")
     for phase, phase_masks in masks.items():
         count = int(sum(m.sum() for m in phase_masks))
-        cells = " | ".join(f"{_mean(rewards, phase_masks, f):+.3f}"
+        cells = " | ".join(_mean_cell(rewards, phase_masks, f)
                            for f in ("local", "progress", "reward"))
         print(f"| {phase} | {count} | {cells} |")
     if args.per_formula:

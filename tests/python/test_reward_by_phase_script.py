@@ -67,3 +67,19 @@ def test_an_empty_rollout_file_is_named(by_phase: ModuleType, tmp_path: pathlib.
     TrajectorySet([]).save(dataset)
     with pytest.raises(SystemExit, match="empty_rollouts.h5 holds no trajectories"):
         by_phase.main([str(BANK), str(dataset), "--motion"])
+
+
+def test_a_phase_without_steps_prints_dashes(by_phase: ModuleType, tmp_path: pathlib.Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    lift = BANK.parents[1] / "liftpegupright"
+    rollouts = TrajectorySet.load(lift / "gpu_128x50_1299k" / "rollouts"
+                                  / "liftpegupright_1.30M_eval.h5")
+    failed = [t for t in rollouts.trajectories if not t.success][:2]
+    dataset = tmp_path / "failed.h5"
+    TrajectorySet(failed).save(dataset)
+    assert by_phase.main([str(lift / "grounded_bank.json"), str(dataset)]) == 0
+    rows = {line.split(" | ")[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert rows["| success"] == "| success | 0 | – | – | – |"
+    assert "nan" not in rows["| failed"]
+    failed_steps = sum(t.length - 5 for t in failed)
+    assert rows["| failed"].startswith(f"| failed | {failed_steps} | -")
