@@ -16,7 +16,8 @@ from test_grounding_synthetic import pushcube_like
 from video2stl.datasets import Trajectory, TrajectorySet
 from video2stl.filtering import filter_bank
 from video2stl.grounding import GroundingConfig, GroundingError, ground_bank
-from video2stl.grounding.manipulation import RestingMaximum, SettledSamples
+from video2stl.grounding.manipulation import RestingMaximum, SettledSamples, Upright
+from video2stl.grounding.margins import MarginModel
 from video2stl.grounding.predicates import Atom
 from video2stl.maniskill.peg import audit_upright, peg_tilt, tipping_angle
 from video2stl.maniskill.planned_experts import PANDA_JOINT_VEL_LIMITS
@@ -160,6 +161,38 @@ def test_upright_tolerance_can_be_capped_at_the_tipping_angle() -> None:
     assert median < loose
     with pytest.raises(ValueError):
         tipping_angle(0.0, 0.025)
+
+
+def _flipped(trajectory: Trajectory) -> Trajectory:
+    """The same motion with the object turned end over end (body z pointing down)."""
+    w, x, y, z = trajectory.signals["object_quat"].T
+    # q * (rotation by pi about body x) = (-x, w, -z, y): body z maps to minus itself.
+    quat = np.stack([-x, w, -z, y], axis=1)
+    return Trajectory(signals={**trajectory.signals, "object_quat": quat}, success=True, dt=0.05)
+
+
+def test_upright_either_end_reads_an_object_standing_on_its_other_end_as_upright() -> None:
+    rng = np.random.default_rng(3)
+    data = TrajectorySet(trajectories=[_tilting(float(rng.uniform(2.0, 8.0)), rng)
+                                       for _ in range(12)])
+    bank = {"up": "F_[0,H_task](Upright(object))"}
+    one = ground_bank(bank, data, bank_name="t", dataset_path="s", config=GroundingConfig())
+    either = ground_bank(bank, data, bank_name="t", dataset_path="s",
+                         config=GroundingConfig(upright_ends="either"))
+    # The demonstrations stand on the +z end: both rules ground the same tolerance.
+    assert one.predicates[0].parameters[0].value == pytest.approx(
+        either.predicates[0].parameters[0].value)
+    assert "either end up" in either.predicates[0].parameters[0].signal
+    standing, flipped = data.trajectories[0], _flipped(data.trajectories[0])
+    for grounded, flipped_sign in ((one, -1.0), (either, 1.0)):
+        model = MarginModel.from_artifact(grounded)
+        upright = model.predicates.index("Upright(object)")
+        assert model.margins(standing)[-1, upright] > 0.0
+        assert np.sign(model.margins(flipped)[-1, upright]) == flipped_sign
+    assert MarginModel.from_artifact(one).margins(flipped)[-1, 0] < -math.radians(150.0)
+    assert task_spec("LiftPegUpright-v1").upright_ends == "either"
+    with pytest.raises(GroundingError, match="upright ends"):
+        Upright("x", ends="both")
 
 
 def peg_episode(tilts_deg: list[float], success: list[float]) -> Trajectory:

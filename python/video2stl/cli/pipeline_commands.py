@@ -85,7 +85,8 @@ def _ground(args: argparse.Namespace) -> int:
         deadline_quantile=args.deadline_quantile,
         persistence_quantile=args.persistence_quantile, warmup_steps=args.warmup_steps,
         split_fraction=args.split_fraction, split_seed=args.split_seed,
-        upright_axis=args.upright_axis, static_samples=args.static_samples,
+        upright_axis=args.upright_axis, upright_ends=args.upright_ends,
+        static_samples=args.static_samples,
         support_samples=args.support_samples, upright_quantile=args.upright_quantile,
         upright_max=None if args.upright_max_deg is None else math.radians(args.upright_max_deg),
     )
@@ -231,6 +232,9 @@ def register(subparsers: Any) -> None:
                             default=getattr(defaults, name), help=f"({getattr(defaults, name)})")
     ground.add_argument("--upright-axis", choices=("x", "y", "z"), default=defaults.upright_axis,
                         help="object body axis that Upright bounds (z)")
+    ground.add_argument("--upright-ends", choices=("one", "either"), default=defaults.upright_ends,
+                        help="Upright's tilt: of the axis's + direction from +z (one), or of the "
+                             f"axis line from the vertical, either end up (either) ({defaults.upright_ends})")
     ground.add_argument("--static-samples", choices=("settled", "terminal"),
                         default=defaults.static_samples,
                         help=f"samples of Static's threshold ({defaults.static_samples})")

@@ -26,6 +26,10 @@ class GroundingConfig(BaseModel):
     * ``split_fraction`` / ``split_seed``: the D_ground / D_filter split of the successful
       trajectories (Sec. 4.3, 70/30).
     * ``upright_axis``: the object body axis whose tilt from world z ``Upright`` bounds.
+    * ``upright_ends``: ``one`` — the tilt of the axis's positive direction from world +z, so an
+      object standing on its other end is 180 deg off (default); ``either`` — the tilt of the
+      axis line from the vertical, either end up, for objects whose task counts both (e.g.
+      LiftPegUpright-v1's peg, whose success test accepts either end up).
     * ``static_samples``: where ``Static``'s motion threshold is taken from — ``settled``: the
       steps of each trajectory after the object was last moved at handling speed (the last step
       above the Otsu split of its per-step motion; default), or ``terminal``: the whole terminal
@@ -54,6 +58,7 @@ class GroundingConfig(BaseModel):
     split_fraction: float = Field(default=0.7, gt=0.0, lt=1.0)
     split_seed: int = Field(default=0, ge=0)
     upright_axis: Literal["x", "y", "z"] = "z"
+    upright_ends: Literal["one", "either"] = "one"
     static_samples: Literal["settled", "terminal"] = "settled"
     support_samples: Literal["resting", "trajectory"] = "resting"
     upright_quantile: float | None = Field(default=None, ge=0.0, le=1.0)

@@ -132,11 +132,15 @@ def up_component(quaternion: FloatArray, axis: str) -> FloatArray:
     return 1.0 - 2.0 * (x * x + y * y)
 
 
-def tilt(axis: str) -> Feature:
-    """Angle (rad) between the object's body ``axis`` and world z, from ``object_quat`` (wxyz)."""
+def tilt(axis: str, either_end: bool = False) -> Feature:
+    """Angle (rad) between the object's body ``axis`` and world z, from ``object_quat`` (wxyz):
+    of the axis's positive direction from +z (0 to pi), or with ``either_end`` of the axis line
+    from the vertical (0 to pi/2, either end up)."""
 
     def feature(frame: SignalFrame, atom: Atom) -> FloatArray:
         up = up_component(frame.now(f"{atom.args[0]}_quat"), axis)
+        if either_end:
+            up = np.abs(up)
         return np.asarray(np.arccos(np.clip(up, -1.0, 1.0)), dtype=np.float64)
 
     return feature
@@ -489,16 +493,22 @@ class Upright(_Manipulation):
     formula = "delta_upright - theta(t), theta = tilt of the body axis from world z"
 
     def __init__(self, axis: str = "z", quantile: float | None = None,
-                 cap: float | None = None) -> None:
+                 cap: float | None = None, ends: str = "one") -> None:
         if axis not in AXES:
             raise GroundingError(f"upright axis must be one of x, y, z, got {axis!r}")
+        if ends not in ("one", "either"):
+            raise GroundingError(f"upright ends must be one or either, got {ends!r}")
         self.axis = axis
         self.quantile = quantile
         self.cap = cap
+        self.ends = ends
 
     def terms(self, atom: Atom) -> Sequence[Term]:
-        return (Term("delta_upright", tilt(self.axis),
-                     f"theta(t) = angle({self.axis}-axis of {atom.args[0]}_quat, world z)",
+        signal = (f"theta(t) = angle({self.axis}-axis of {atom.args[0]}_quat, world z)"
+                  if self.ends == "one" else
+                  f"theta(t) = angle({self.axis}-axis line of {atom.args[0]}_quat, vertical; "
+                  "either end up)")
+        return (Term("delta_upright", tilt(self.axis, either_end=self.ends == "either"), signal,
                      "upper", TerminalPhase(0), quantile=self.quantile, cap=self.cap),)
 
 
@@ -517,6 +527,7 @@ def manipulation_library(config: GroundingConfig) -> dict[str, TermPredicate]:
     definitions: list[TermPredicate] = [
         Near(), Engaged(), Grasped(), Released(), Displaced(), TowardGoal(), AtGoal(),
         OnSupport(config.support_samples), InReceptacle(), Static(config.static_samples),
-        Upright(config.upright_axis, config.upright_quantile, config.upright_max), Open(),
+        Upright(config.upright_axis, config.upright_quantile, config.upright_max,
+                config.upright_ends), Open(),
     ]
     return {d.name: d for d in definitions}

@@ -95,7 +95,8 @@ def _ground(args: argparse.Namespace) -> int:
         bank_name=spec.bank if args.bank is None else str(args.bank),
         dataset_path=str(args.data), domain=domain,
         rejected={v.candidate_id: (v.formula_text, v.reason or "") for v in report.rejected},
-        config=GroundingConfig(upright_axis=spec.upright_axis),
+        config=GroundingConfig(upright_axis=spec.upright_axis,
+                               upright_ends=args.upright_ends or spec.upright_ends),
     )
     filtered = filter_bank(grounded, data)
     options = {} if args.scale_quantile is None else {"scale_quantile": args.scale_quantile}
@@ -301,6 +302,10 @@ def register(subparsers: Any) -> None:
     ground.add_argument("data", type=Path, help="trajectory file from `collect`")
     ground.add_argument("-o", "--output", type=Path, required=True, help="grounded bank JSON")
     ground.add_argument("--bank", help="candidate bank JSON (default: the task's embedded bank)")
+    ground.add_argument("--upright-ends", choices=("one", "either"),
+                        help="Upright's tilt: of the axis's + direction (one) or of the axis line, "
+                             "either end up (either) (default: the task's; either for "
+                             "LiftPegUpright-v1)")
     ground.add_argument("--local-horizon", type=int,
                         help="H_local (default: the rule of docs/GROUNDING.md)")
     ground.add_argument("--scale-quantile", type=float,

@@ -28,7 +28,9 @@ class TaskSpec:
     ``num_envs x rollout_steps`` is the PPO batch per update and ``total_env_steps`` the training
     budget (appendix "Hyperparameters"); ``max_episode_steps`` is ManiSkill's registered episode
     length; ``upright_axis`` is the body axis of the manipulated object that should point along
-    world z when it stands upright (``GroundingConfig.upright_axis``). ``train_episode_steps``
+    world z when it stands upright (``GroundingConfig.upright_axis``), and ``upright_ends``
+    whether either end of it may be up (``GroundingConfig.upright_ends``: ``either`` where
+    ManiSkill's success test accepts both). ``train_episode_steps``
     is the episode length PPO trains at: ManiSkill's, unless the task's expert needs longer to
     succeed, in which case the grounded bank's time bounds assume the longer episodes
     (``expert_episode_steps``; docs/MANISKILL_EXPERTS.md "Episode length").
@@ -41,6 +43,7 @@ class TaskSpec:
     total_env_steps: int
     max_episode_steps: int
     upright_axis: str = "z"
+    upright_ends: str = "one"
     expert_episode_steps: int | None = None
 
     @property
@@ -66,13 +69,14 @@ TASKS: dict[str, TaskSpec] = {
                  total_env_steps=2_000_000, max_episode_steps=50),
         TaskSpec("StackCube-v1", "stackcube", num_envs=1024, rollout_steps=50,
                  total_env_steps=30_000_000, max_episode_steps=50),
-        # The peg is a box with its long side along body x (ManiSkill's build_twocolor_peg).
+        # The peg is a box with its long side along body x (ManiSkill's build_twocolor_peg); the
+    # success test reads |z Euler angle| near pi/2, so it stands on either end.
         # Its planned expert needs about 60 steps at the Panda's joint limits, not ManiSkill's
         # 50, so its bank is grounded on, and trains with, 70-step episodes
         # (docs/MANISKILL_EXPERTS.md "Episode length").
         TaskSpec("LiftPegUpright-v1", "liftpegupright", num_envs=1024, rollout_steps=50,
                  total_env_steps=25_000_000, max_episode_steps=50, upright_axis="x",
-                 expert_episode_steps=70),
+                 upright_ends="either", expert_episode_steps=70),
         TaskSpec("PlaceSphere-v1", "placesphere", num_envs=1024, rollout_steps=50,
                  total_env_steps=10_000_000, max_episode_steps=50),
     )
