@@ -189,7 +189,9 @@ def test_upright_either_end_reads_an_object_standing_on_its_other_end_as_upright
         upright = model.predicates.index("Upright(object)")
         assert model.margins(standing)[-1, upright] > 0.0
         assert np.sign(model.margins(flipped)[-1, upright]) == flipped_sign
-    assert MarginModel.from_artifact(one).margins(flipped)[-1, 0] < -math.radians(150.0)
+    one_model = MarginModel.from_artifact(one)
+    flipped_margin = one_model.margins(flipped)[-1, one_model.predicates.index("Upright(object)")]
+    assert flipped_margin < -math.radians(150.0)
     assert task_spec("LiftPegUpright-v1").upright_ends == "either"
     with pytest.raises(GroundingError, match="upright ends"):
         Upright("x", ends="both")

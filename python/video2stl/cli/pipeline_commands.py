@@ -234,7 +234,8 @@ def register(subparsers: Any) -> None:
                         help="object body axis that Upright bounds (z)")
     ground.add_argument("--upright-ends", choices=("one", "either"), default=defaults.upright_ends,
                         help="Upright's tilt: of the axis's + direction from +z (one), or of the "
-                             f"axis line from the vertical, either end up (either) ({defaults.upright_ends})")
+                             "axis line from the vertical, either end up (either) "
+                             f"({defaults.upright_ends})")
     ground.add_argument("--static-samples", choices=("settled", "terminal"),
                         default=defaults.static_samples,
                         help=f"samples of Static's threshold ({defaults.static_samples})")

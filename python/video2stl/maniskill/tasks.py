@@ -70,7 +70,7 @@ TASKS: dict[str, TaskSpec] = {
         TaskSpec("StackCube-v1", "stackcube", num_envs=1024, rollout_steps=50,
                  total_env_steps=30_000_000, max_episode_steps=50),
         # The peg is a box with its long side along body x (ManiSkill's build_twocolor_peg); the
-    # success test reads |z Euler angle| near pi/2, so it stands on either end.
+        # success test reads |z Euler angle| near pi/2, so it stands on either end.
         # Its planned expert needs about 60 steps at the Panda's joint limits, not ManiSkill's
         # 50, so its bank is grounded on, and trains with, 70-step episodes
         # (docs/MANISKILL_EXPERTS.md "Episode length").
