@@ -132,16 +132,21 @@ def up_component(quaternion: FloatArray, axis: str) -> FloatArray:
     return 1.0 - 2.0 * (x * x + y * y)
 
 
+def axis_tilt(quaternion: FloatArray, axis: str, either_end: bool = False) -> FloatArray:
+    """Angle (rad) of the body ``axis`` of unit quaternions ``[..., 4]`` (wxyz) from world z: of
+    the axis's positive direction from +z (0 to pi), or with ``either_end`` of the axis line from
+    the vertical (0 to pi/2, either end up)."""
+    up = up_component(quaternion, axis)
+    if either_end:
+        up = np.abs(up)
+    return np.asarray(np.arccos(np.clip(up, -1.0, 1.0)), dtype=np.float64)
+
+
 def tilt(axis: str, either_end: bool = False) -> Feature:
-    """Angle (rad) between the object's body ``axis`` and world z, from ``object_quat`` (wxyz):
-    of the axis's positive direction from +z (0 to pi), or with ``either_end`` of the axis line
-    from the vertical (0 to pi/2, either end up)."""
+    """:func:`axis_tilt` of the object's ``object_quat`` signal."""
 
     def feature(frame: SignalFrame, atom: Atom) -> FloatArray:
-        up = up_component(frame.now(f"{atom.args[0]}_quat"), axis)
-        if either_end:
-            up = np.abs(up)
-        return np.asarray(np.arccos(np.clip(up, -1.0, 1.0)), dtype=np.float64)
+        return axis_tilt(frame.now(f"{atom.args[0]}_quat"), axis, either_end)
 
     return feature
 

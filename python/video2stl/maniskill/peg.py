@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from video2stl.datasets import Trajectory
-from video2stl.grounding.manipulation import up_component
+from video2stl.grounding.manipulation import axis_tilt
 
 
 def tipping_angle(half_length: float, half_width: float) -> float:
@@ -52,8 +52,7 @@ def peg_tilt(object_quat: npt.ArrayLike) -> npt.NDArray[np.float64]:
     quat = np.asarray(object_quat, dtype=np.float64)
     if quat.ndim < 1 or quat.shape[-1] != 4:
         raise ValueError(f"object_quat must have shape [..., 4] (wxyz), got {quat.shape}")
-    up = np.abs(up_component(quat, "x"))
-    return np.asarray(np.arccos(np.clip(up, 0.0, 1.0)), dtype=np.float64)
+    return axis_tilt(quat, "x", either_end=True)
 
 
 @dataclass(frozen=True)
