@@ -78,8 +78,8 @@ def main(argv: Sequence[str]) -> int:
           "tilt-bounded once | tilt-bounded at end | success steps above the bound | "
           "tilt at success steps: median / max |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for path in args.datasets:
-        data = TrajectorySet.load(path)
+    datasets = {path: TrajectorySet.load(path) for path in args.datasets}
+    for path, data in datasets.items():
         task = data.meta.get("task")
         if task != "LiftPegUpright-v1":
             raise SystemExit(f"{path}: the dataset's task is {task!r}, not LiftPegUpright-v1")
@@ -96,8 +96,7 @@ def main(argv: Sequence[str]) -> int:
         print("\n| dataset | episodes ending off the table | smallest tilt per episode, median: "
               "all states / at table height | episodes below 45° at table height |")
         print("|---|---|---|---|")
-        for path in args.datasets:
-            data = TrajectorySet.load(path)
+        for path, data in datasets.items():
             off, low, low_level, upright = placement(data.trajectories)
             n = len(data.trajectories)
             print(f"| {path.name} | {_rate(off, n)} | {low:.1f}° / {low_level:.1f}° | "
