@@ -53,6 +53,9 @@ def placement(trajectories: Sequence[Trajectory]) -> tuple[int, float, float, in
     for index, trajectory in enumerate(trajectories):
         if "object_pos" not in trajectory.signals:
             raise SystemExit(f"trajectory {index} has no signal object_pos: --placement needs it")
+        if trajectory.length < 2:
+            raise SystemExit(f"trajectory {index} has {trajectory.length} rows: --placement needs "
+                             "the reset state and at least one post-action state")
         height = np.asarray(trajectory.signals["object_pos"], dtype=np.float64)[:, 2]
         tilt: npt.NDArray[np.float64] = np.degrees(peg_tilt(trajectory.signals["object_quat"]))
         off_table += bool(height[-1] < height[0] - OFF_TABLE_DROP)
@@ -78,8 +81,8 @@ def main(argv: Sequence[str]) -> int:
           "tilt-bounded once | tilt-bounded at end | success steps above the bound | "
           "tilt at success steps: median / max |")
     print("|---|---|---|---|---|---|---|---|---|")
-    datasets = {path: TrajectorySet.load(path) for path in args.datasets}
-    for path, data in datasets.items():
+    datasets = [(path, TrajectorySet.load(path)) for path in args.datasets]
+    for path, data in datasets:
         task = data.meta.get("task")
         if task != "LiftPegUpright-v1":
             raise SystemExit(f"{path}: the dataset's task is {task!r}, not LiftPegUpright-v1")
@@ -96,7 +99,7 @@ def main(argv: Sequence[str]) -> int:
         print("\n| dataset | episodes ending off the table | smallest tilt per episode, median: "
               "all states / at table height | episodes below 45° at table height |")
         print("|---|---|---|---|")
-        for path, data in datasets.items():
+        for path, data in datasets:
             off, low, low_level, upright = placement(data.trajectories)
             n = len(data.trajectories)
             print(f"| {path.name} | {_rate(off, n)} | {low:.1f}° / {low_level:.1f}° | "

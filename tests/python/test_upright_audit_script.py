@@ -65,3 +65,8 @@ def test_placement_tells_a_fallen_peg_from_a_stood_one(
 def test_placement_needs_the_object_position(audit: ModuleType) -> None:
     with pytest.raises(SystemExit, match="no signal object_pos"):
         audit.placement([peg_episode([90, 5], [0, 0])])
+
+
+def test_placement_needs_a_post_action_state(audit: ModuleType) -> None:
+    with pytest.raises(SystemExit, match="1 rows: --placement needs the reset state"):
+        audit.placement([_placed([90], [0.025])])
