@@ -13,9 +13,11 @@ import numpy as np
 import pytest
 from test_grounding_synthetic import pushcube_like
 
+from video2stl.cli import main
 from video2stl.datasets import Trajectory, TrajectorySet
 from video2stl.filtering import filter_bank
 from video2stl.grounding import GroundingConfig, GroundingError, ground_bank
+from video2stl.grounding.artifact import GroundedBank
 from video2stl.grounding.manipulation import RestingMaximum, SettledSamples, Upright
 from video2stl.grounding.margins import MarginModel
 from video2stl.grounding.predicates import Atom
@@ -125,6 +127,42 @@ def test_on_support_tolerance_is_taken_while_the_object_rests() -> None:
     np.testing.assert_array_equal(chosen, [0.0003])
     pushed = _trajectory(np.zeros(11), np.zeros(12), offset)
     assert RestingMaximum().select(pushed, atom, offset, GroundingConfig())[0] == 0.1
+
+
+def _resting(offset: float, fallen: bool = False) -> Trajectory:
+    """An object that lies still, is carried 5 cm up (steps 4-8) and set down resting ``offset``
+    above its support — or, ``fallen``, dropped 0.9 m below it."""
+    z = np.array([0.0] * 4 + [0.05] * 5 + [-0.9 if fallen else offset] * 5)
+    grasped = np.array([0.0] * 4 + [1.0] * 5 + [0.0] * 5)
+    return _trajectory(np.zeros(13), grasped, z)
+
+
+def test_on_support_tolerance_can_have_a_floor_the_resting_data_are_too_exact_for() -> None:
+    rng = np.random.default_rng(4)
+    data = TrajectorySet(trajectories=[_resting(float(rng.uniform(1e-6, 3e-5)))
+                                       for _ in range(12)])
+    bank = {"rests": "F_[0,H_task](On_support(object,support))"}
+
+    def grounded(config: GroundingConfig) -> tuple[float, str, MarginModel]:
+        result = ground_bank(bank, data, bank_name="t", dataset_path="s", config=config)
+        parameter = result.predicates[0].parameters[0]
+        return parameter.value, parameter.rule, MarginModel.from_artifact(result)
+
+    exact, rule, model = grounded(GroundingConfig())
+    assert exact < 3e-5 and "at least" not in rule
+    # A held-out expert resting 0.2 mm high is "off" its support at the data's tolerance ...
+    assert model.margins(_resting(2e-4))[-1, 0] < 0.0
+    floored, rule, model = grounded(GroundingConfig(support_min=0.005))
+    assert floored == 0.005 and "at least 0.005" in rule and f"{exact:.6g}" in rule
+    # ... and on it with the floor, while an object on the floor below stays off it.
+    assert model.margins(_resting(2e-4))[-1, 0] == pytest.approx(0.005 - 2e-4)
+    assert model.margins(_resting(0.0, fallen=True))[-1, 0] == pytest.approx(0.005 - 0.9)
+    # A floor below the data's quantile leaves the data's value.
+    assert grounded(GroundingConfig(support_min=1e-7))[0] == pytest.approx(exact)
+    with pytest.raises(ValueError, match="support_min"):
+        GroundingConfig(support_min=0.0)
+    assert task_spec("LiftPegUpright-v1").support_min == 0.005
+    assert [s.support_min for s in TASKS.values() if s.env_id != "LiftPegUpright-v1"] == [None] * 3
 
 
 def _tilting(final_deg: float, rng: np.random.Generator) -> Trajectory:
@@ -335,6 +373,35 @@ def test_committed_expert_successes_fit_the_training_episode(bank: str) -> None:
         assert data.meta["step_limit"] == spec.train_episode_steps
         assert data.meta["planner_limits"]["joint_vel_limits_rad_s"] == list(
             PANDA_JOINT_VEL_LIMITS)
+
+
+def test_liftpegupright_ground_keeps_the_on_support_formulas_with_the_task_floor(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = Path(__file__).parents[2] / "results/maniskill/liftpegupright/experts.h5"
+    if not path.exists():
+        pytest.skip(f"{path} is not committed")
+
+    def ground(*options: str) -> GroundedBank:
+        out = tmp_path / "bank.json"
+        assert main(["maniskill", "ground", "LiftPegUpright-v1", str(path), "-o", str(out),
+                     *options]) == 0
+        return GroundedBank.load(out)
+
+    def tolerance(bank: GroundedBank) -> float:
+        record = next(p for p in bank.predicates if p.atom == "On_support(object,support)")
+        return record.parameters[0].value
+
+    floored, exact = ground(), ground("--support-min-mm", "0")
+    assert tolerance(floored) == 0.005 and tolerance(exact) < 1e-4
+    # With the simulator's resting precision the two formulas that read On_support (phi4, phi7)
+    # fail held-out experts by a fraction of a millimetre; with ManiSkill's 5 mm they hold.
+    assert {r.candidate_id for r in exact.kept} == {"phi1", "phi2", "phi3", "phi5", "phi6"}
+    assert {r.candidate_id for r in floored.kept} == {f"phi{i}" for i in range(1, 8)}
+    assert floored.config.support_min == 0.005 and exact.config.support_min is None
+    capsys.readouterr()
+    assert main(["maniskill", "ground", "LiftPegUpright-v1", str(path), "-o",
+                 str(tmp_path / "x.json"), "--support-min-mm", "-1"]) == 2
+    assert "--support-min-mm" in capsys.readouterr().err
 
 
 def test_only_tasks_whose_expert_needs_longer_train_past_maniskills_episode() -> None:

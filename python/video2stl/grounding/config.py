@@ -40,6 +40,10 @@ class GroundingConfig(BaseModel):
       last grasped step, or over the whole trajectory if it was never grasped (default), or
       ``trajectory``: over the whole trajectory (the first rule; the same for PushCube, but on
       StackCube it admits cube A anywhere up to its lift height above cube B).
+    * ``support_min``: a least ``On_support`` tolerance (m), for data whose resting height is
+      exact to the simulator's contact precision: LiftPegUpright's experts rest to 0.03 mm, and
+      a tolerance that tight fails held-out experts by a fraction of a millimetre
+      (docs/GROUNDING.md "Choices"). ``None`` (default): the data's quantile alone.
     * ``upright_quantile`` / ``upright_max``: a tighter ``Upright`` tolerance — the quantile of
       the tilt for ``delta_upright`` (default ``upper_quantile``) and a cap (rad) on it, e.g. the
       object's tipping angle (paper Sec. 5.2 traces LiftPegUpright's failures to a tolerance of
@@ -63,6 +67,7 @@ class GroundingConfig(BaseModel):
     support_samples: Literal["resting", "trajectory"] = "resting"
     upright_quantile: float | None = Field(default=None, ge=0.0, le=1.0)
     upright_max: float | None = Field(default=None, gt=0.0, le=3.141592653589793)
+    support_min: float | None = Field(default=None, gt=0.0)
 
     @model_validator(mode="after")
     def _ordered_phase(self) -> GroundingConfig:

@@ -451,17 +451,18 @@ class OnSupport(_Manipulation):
     roles = (("object",), ("support",))
     formula = "delta_z - |<0>_pos,z - support_z|"
 
-    def __init__(self, samples: str = "resting") -> None:
+    def __init__(self, samples: str = "resting", floor: float | None = None) -> None:
         if samples not in ("resting", "trajectory"):
             raise GroundingError(f"support samples must be 'resting' or 'trajectory', got "
                                  f"{samples!r}")
         self.samples = samples
+        self.floor = floor
 
     def terms(self, atom: Atom) -> Sequence[Term]:
         rule: SampleRule = RestingMaximum() if self.samples == "resting" \
             else TrajectoryMaximum()
         return (Term("delta_z", support_offset, f"|{atom.args[0]}_pos,z - support_z|", "upper",
-                     rule),)
+                     rule, floor=self.floor),)
 
 
 class InReceptacle(_Manipulation):
@@ -531,7 +532,8 @@ def manipulation_library(config: GroundingConfig) -> dict[str, TermPredicate]:
     """Every manipulation predicate definition, by name."""
     definitions: list[TermPredicate] = [
         Near(), Engaged(), Grasped(), Released(), Displaced(), TowardGoal(), AtGoal(),
-        OnSupport(config.support_samples), InReceptacle(), Static(config.static_samples),
+        OnSupport(config.support_samples, config.support_min), InReceptacle(),
+        Static(config.static_samples),
         Upright(config.upright_axis, config.upright_quantile, config.upright_max,
                 config.upright_ends), Open(),
     ]

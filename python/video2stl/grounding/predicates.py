@@ -90,8 +90,8 @@ class Term:
     parameter ``parameter`` and ``s`` the parameter ``scale`` (1 when ``scale`` is None). A term
     with ``fixed`` set has a constant threshold that is recorded but not fitted (the midpoint of
     a 0/1 flag). ``quantile`` overrides the config's quantile for this term's direction, and an
-    upper-bound term's fitted threshold is capped at ``cap`` when given (the cap is recorded in
-    the parameter's rule).
+    upper-bound term's fitted threshold is capped at ``cap`` when given and raised to ``floor``
+    when given (either is recorded in the parameter's rule).
     """
 
     parameter: str
@@ -103,6 +103,7 @@ class Term:
     fixed: float | None = None
     quantile: float | None = None
     cap: float | None = None
+    floor: float | None = None
 
     def margin(self, frame: SignalFrame, atom: Atom, values: Mapping[str, float]) -> FloatArray:
         f = self.feature(frame, atom)
@@ -133,9 +134,15 @@ class Term:
         q = self.default_quantile(config)
         value = empirical_quantile(sample, q, f"{self.parameter} of {atom.text}")
         rule = self.rule.describe()
-        if self.cap is not None and self.direction == "upper":
-            rule += f"; capped at {self.cap:.6g} (Q{q:g} of the data: {value:.6g})"
-            value = min(value, self.cap)
+        if self.direction == "upper" and (self.cap is not None or self.floor is not None):
+            data = value
+            if self.cap is not None:
+                rule += f"; capped at {self.cap:.6g}"
+                value = min(value, self.cap)
+            if self.floor is not None:
+                rule += f"; at least {self.floor:.6g}"
+                value = max(value, self.floor)
+            rule += f" (Q{q:g} of the data: {data:.6g})"
         return ParameterRecord(
             name=self.parameter, value=value, signal=self.signal, direction=self.direction,
             rule=rule, quantile=q, n_trajectories=sample.n_trajectories,

@@ -27,7 +27,10 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from video2stl.maniskill.tasks import TaskSpec
 
 EXIT_OK = 0
 EXIT_UNSUPPORTED = 1
@@ -58,6 +61,15 @@ def _method(reward_mode: str, bank_path: str | None) -> str:
     assert bank_path is not None
     name = Path(GroundedBank.load(bank_path).bank).stem
     return name if reward_mode == "stl" else f"{name}+native"
+
+
+def _support_min(millimetres: float | None, spec: TaskSpec) -> float | None:
+    """``--support-min-mm`` in metres: the task's default when not given, none for 0."""
+    if millimetres is None:
+        return spec.support_min
+    if not millimetres >= 0.0:
+        raise ValueError(f"--support-min-mm must be >= 0, got {millimetres}")
+    return millimetres / 1000.0 or None
 
 
 def _collect(args: argparse.Namespace) -> int:
@@ -96,7 +108,8 @@ def _ground(args: argparse.Namespace) -> int:
         dataset_path=str(args.data), domain=domain,
         rejected={v.candidate_id: (v.formula_text, v.reason or "") for v in report.rejected},
         config=GroundingConfig(upright_axis=spec.upright_axis,
-                               upright_ends=args.upright_ends or spec.upright_ends),
+                               upright_ends=args.upright_ends or spec.upright_ends,
+                               support_min=_support_min(args.support_min_mm, spec)),
     )
     filtered = filter_bank(grounded, data)
     options = {} if args.scale_quantile is None else {"scale_quantile": args.scale_quantile}
@@ -306,6 +319,9 @@ def register(subparsers: Any) -> None:
                         help="Upright's tilt: of the axis's + direction (one) or of the axis line, "
                              "either end up (either) (default: the task's; either for "
                              "LiftPegUpright-v1)")
+    ground.add_argument("--support-min-mm", type=float,
+                        help="least On_support height tolerance in mm, 0 for none (default: the "
+                             "task's; 5 for LiftPegUpright-v1, none for the others)")
     ground.add_argument("--local-horizon", type=int,
                         help="H_local (default: the rule of docs/GROUNDING.md)")
     ground.add_argument("--scale-quantile", type=float,

@@ -30,7 +30,9 @@ class TaskSpec:
     length; ``upright_axis`` is the body axis of the manipulated object that should point along
     world z when it stands upright (``GroundingConfig.upright_axis``), and ``upright_ends``
     whether either end of it may be up (``GroundingConfig.upright_ends``: ``either`` where
-    ManiSkill's success test accepts both). ``train_episode_steps``
+    ManiSkill's success test accepts both). ``support_min`` is a least ``On_support`` height
+    tolerance (m, ``GroundingConfig.support_min``) where the experts' resting height is too
+    exact to hold on held-out experts. ``train_episode_steps``
     is the episode length PPO trains at: ManiSkill's, unless the task's expert needs longer to
     succeed, in which case the grounded bank's time bounds assume the longer episodes
     (``expert_episode_steps``; docs/MANISKILL_EXPERTS.md "Episode length").
@@ -44,6 +46,7 @@ class TaskSpec:
     max_episode_steps: int
     upright_axis: str = "z"
     upright_ends: str = "one"
+    support_min: float | None = None
     expert_episode_steps: int | None = None
 
     @property
@@ -73,10 +76,12 @@ TASKS: dict[str, TaskSpec] = {
         # success test reads |z Euler angle| near pi/2, so it stands on either end.
         # Its planned expert needs about 60 steps at the Panda's joint limits, not ManiSkill's
         # 50, so its bank is grounded on, and trains with, 70-step episodes
-        # (docs/MANISKILL_EXPERTS.md "Episode length").
+        # (docs/MANISKILL_EXPERTS.md "Episode length"). Its experts' peg rests to 0.03 mm, so
+        # On_support's tolerance is at least 5 mm, the height tolerance of ManiSkill's own
+        # "close to the table" test (docs/GROUNDING.md "Choices").
         TaskSpec("LiftPegUpright-v1", "liftpegupright", num_envs=1024, rollout_steps=50,
                  total_env_steps=25_000_000, max_episode_steps=50, upright_axis="x",
-                 upright_ends="either", expert_episode_steps=70),
+                 upright_ends="either", support_min=0.005, expert_episode_steps=70),
         TaskSpec("PlaceSphere-v1", "placesphere", num_envs=1024, rollout_steps=50,
                  total_env_steps=10_000_000, max_episode_steps=50),
     )
