@@ -76,12 +76,12 @@ def main(argv: Sequence[str]) -> int:
     args = parser.parse_args(argv)
     bound = (peg_tipping_angle() if args.max_tilt_deg is None
              else math.radians(args.max_tilt_deg))
+    datasets = [(path, TrajectorySet.load(path)) for path in args.datasets]
     print(f"tilt bound {math.degrees(bound):.2f}°; counts in parentheses\n")
     print("| dataset | policy steps | episodes | ManiSkill once | ManiSkill at end | "
           "tilt-bounded once | tilt-bounded at end | success steps above the bound | "
           "tilt at success steps: median / max |")
     print("|---|---|---|---|---|---|---|---|---|")
-    datasets = [(path, TrajectorySet.load(path)) for path in args.datasets]
     for path, data in datasets:
         task = data.meta.get("task")
         if task != "LiftPegUpright-v1":
