@@ -138,7 +138,7 @@ def test_cli_bad_bank_and_option(tmp_path: Path, capsys: pytest.CaptureFixture[s
                  "--preset", "gpt"])
     assert code == 1 and "locomotion" in capsys.readouterr().err
     code = main(["ground", "pushcube", str(EMBEDDED_DATASET), "-o", str(tmp_path / "g.json"),
-                 "--support-min-mm", "0"])
+                 "--support-min-mm", "-1"])
     assert code == 2 and "support_min" in capsys.readouterr().err
 
 
@@ -150,6 +150,9 @@ def test_cli_ground_raises_the_support_tolerance_to_its_floor(tmp_path: Path) ->
     record = next(p for p in grounded.predicates if p.atom.startswith("On_support"))
     assert record.parameters[0].value == 0.05 and "at least 0.05" in record.parameters[0].rule
     assert grounded.config.support_min == 0.05
+    assert main(["ground", "pushcube", str(EMBEDDED_DATASET), "-o", str(out),
+                 "--support-min-mm", "0"]) == 0
+    assert GroundedBank.load(out).config.support_min is None
 
 
 def test_embedded_dataset_copy_grounds_like_the_original(tmp_path: Path) -> None:

@@ -89,7 +89,7 @@ def _ground(args: argparse.Namespace) -> int:
         static_samples=args.static_samples,
         support_samples=args.support_samples, upright_quantile=args.upright_quantile,
         upright_max=None if args.upright_max_deg is None else math.radians(args.upright_max_deg),
-        support_min=None if args.support_min_mm is None else args.support_min_mm / 1000.0,
+        support_min=args.support_min_mm / 1000.0 if args.support_min_mm else None,
     )
     if args.preset is not None and domain != "locomotion":
         raise GroundingError(f"--preset applies to locomotion banks, this bank is {domain}")
@@ -244,7 +244,8 @@ def register(subparsers: Any) -> None:
                         default=defaults.support_samples,
                         help=f"samples of On_support's tolerance ({defaults.support_samples})")
     ground.add_argument("--support-min-mm", type=float,
-                        help="least On_support height tolerance in mm (none: the data's alone)")
+                        help="least On_support height tolerance in mm (default, or 0: none, the "
+                             "data's alone)")
     ground.add_argument("--upright-quantile", type=float,
                         help="quantile of the tilt for Upright's tolerance (--upper-quantile)")
     ground.add_argument("--upright-max-deg", type=float,
