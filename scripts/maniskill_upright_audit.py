@@ -77,15 +77,16 @@ def main(argv: Sequence[str]) -> int:
     bound = (peg_tipping_angle() if args.max_tilt_deg is None
              else math.radians(args.max_tilt_deg))
     datasets = [(path, TrajectorySet.load(path)) for path in args.datasets]
+    for path, data in datasets:
+        task = data.meta.get("task")
+        if task != "LiftPegUpright-v1":
+            raise SystemExit(f"{path}: the dataset's task is {task!r}, not LiftPegUpright-v1")
     print(f"tilt bound {math.degrees(bound):.2f}°; counts in parentheses\n")
     print("| dataset | policy steps | episodes | ManiSkill once | ManiSkill at end | "
           "tilt-bounded once | tilt-bounded at end | success steps above the bound | "
           "tilt at success steps: median / max |")
     print("|---|---|---|---|---|---|---|---|---|")
     for path, data in datasets:
-        task = data.meta.get("task")
-        if task != "LiftPegUpright-v1":
-            raise SystemExit(f"{path}: the dataset's task is {task!r}, not LiftPegUpright-v1")
         audit = audit_upright(data.trajectories, bound)
         n = audit.episodes
         steps = data.meta.get("policy_env_steps")
