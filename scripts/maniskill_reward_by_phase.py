@@ -13,7 +13,11 @@ mean local term, progress term and total reward per step for three phases:
 ``--per-formula`` adds, per phase, the mean normalised robustness ``tanh(rho_i / s_i)`` of every
 local formula (the summands of ``r_local``), to see which formulas hold the local term where it
 is. ``--motion`` adds what the object and the gripper did (medians over the episodes), to tell a
-policy that leaves the object alone from one that handles it. The dataset may also be a policy's
+policy that leaves the object alone from one that handles it. ``--cap ATOM`` adds the same tables
+with ATOM's margin capped at the experts' level (:func:`experts_cap`): what the reward would pay
+if the predicate paid nothing beyond what the demonstrations reached. (The sign-preserving
+Boltzmann reductions are weighted means, not monotone in each margin, so a capped column can
+also raise a formula slightly where the capped margin lay far above the others.) The dataset may also be a policy's
 rollouts (``scripts/maniskill_policy_rollouts.py``).
 
 Usage::
@@ -31,8 +35,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from video2stl.datasets import TrajectorySet
+from video2stl.filtering import recorded_split
 from video2stl.grounding.artifact import GroundedBank
-from video2stl.reward import EpisodeReward, evaluate_reward
+from video2stl.grounding.margins import MarginModel
+from video2stl.grounding.quantiles import GroundingError
+from video2stl.reward import EpisodeReward, evaluate_margins
+
+CAP_QUANTILE = 0.95
+"""The quantile of the experts' per-trajectory largest margins that ``--cap`` caps at."""
 
 
 def _phase_masks(
@@ -68,15 +78,56 @@ def main(argv: Sequence[str]) -> int:
                         help="also the mean tanh(rho_i / s_i) of every local formula per phase")
     parser.add_argument("--motion", action="store_true",
                         help="also how the object and the gripper moved (medians over episodes)")
+    parser.add_argument("--cap", metavar="ATOM",
+                        help="also the reward with ATOM's margin capped at the experts' level, "
+                             "e.g. 'Displaced(object)'")
+    parser.add_argument("--experts", help="the bank's expert trajectories for --cap (default: "
+                                          "the dataset path recorded in the bank)")
     args = parser.parse_args(argv)
     bank = GroundedBank.load(args.bank)
     trajectories = TrajectorySet.load(args.dataset)
     if not trajectories.trajectories:
         raise SystemExit(f"{args.dataset} holds no trajectories: there is nothing to summarise")
-    rewards = evaluate_reward(bank, trajectories.trajectories)
+    model = MarginModel.from_artifact(bank)
+    margins = [model.margins(t) for t in trajectories.trajectories]
     masks = _phase_masks(trajectories, args.start_steps)
     print(f"{args.bank} on {args.dataset}: {sum(t.success for t in trajectories.trajectories)} "
           f"successful, {sum(not t.success for t in trajectories.trajectories)} failed episodes")
+    _print_phases(bank, evaluate_margins(bank, margins), masks, args.per_formula)
+    if args.cap is not None:
+        experts = TrajectorySet.load(args.experts or bank.dataset.path)
+        column, cap = experts_cap(bank, model, experts, args.cap)
+        print()
+        print(f"with {args.cap} capped at {cap:.6g} (Q{CAP_QUANTILE} of the largest margin of each "
+              f"D_ground trajectory):")
+        capped = [m.copy() for m in margins]
+        for m in capped:
+            np.minimum(m[:, column], cap, out=m[:, column])
+        _print_phases(bank, evaluate_margins(bank, capped), masks, args.per_formula)
+    if args.motion:
+        _print_motion(motion_summary(trajectories))
+    return 0
+
+
+def experts_cap(bank: GroundedBank, model: MarginModel, experts: TrajectorySet,
+                atom: str) -> tuple[int, float]:
+    """The column of ``atom`` and the level ``--cap`` caps it at: the ``CAP_QUANTILE``
+    quantile, over the bank's ``D_ground`` (the split recorded in the bank), of each
+    trajectory's largest margin of ``atom``."""
+    if atom not in model.predicates:
+        raise SystemExit(f"--cap {atom!r} is not an atom of the bank; it has "
+                         f"{', '.join(model.predicates)}")
+    column = model.predicates.index(atom)
+    try:
+        split = recorded_split(bank, experts)
+    except GroundingError as error:
+        raise SystemExit(f"--cap needs the bank's own experts: {error}") from error
+    peaks = [float(model.margins(t)[:, column].max()) for t in split.ground.trajectories]
+    return column, float(np.quantile(peaks, CAP_QUANTILE))
+
+
+def _print_phases(bank: GroundedBank, rewards: Sequence[EpisodeReward],
+                  masks: dict[str, list[np.ndarray]], per_formula: bool) -> None:
     print("| phase | steps | local | progress | reward |")
     print("|---|---|---|---|---|")
     for phase, phase_masks in masks.items():
@@ -84,11 +135,8 @@ def main(argv: Sequence[str]) -> int:
         cells = " | ".join(_mean_cell(rewards, phase_masks, f)
                            for f in ("local", "progress", "reward"))
         print(f"| {phase} | {count} | {cells} |")
-    if args.per_formula:
+    if per_formula:
         _print_per_formula(bank, rewards, masks)
-    if args.motion:
-        _print_motion(motion_summary(trajectories))
-    return 0
 
 
 MOTION_SIGNALS = ("object_pos", "effector_pos", "grasped", "goal_pos")

@@ -456,22 +456,37 @@ def evaluate_reward(
 ) -> list[EpisodeReward]:
     """The reward of every trajectory, all trajectories batched as environments.
 
-    Shorter trajectories are padded with their last sample; the monitors are causal, so steps
-    before a trajectory's end are unaffected and the padded steps are dropped.
+    The margins are the offline :meth:`MarginModel.margins`, which agree exactly with the
+    online stream a training run pushes (:mod:`video2stl.grounding.margins`).
     """
-    if not trajectories:
+    model = MarginModel.from_artifact(grounded)
+    return evaluate_margins(grounded, [model.margins(t) for t in trajectories])
+
+
+def evaluate_margins(
+    grounded: GroundedBank, margins: Sequence[npt.ArrayLike]
+) -> list[EpisodeReward]:
+    """The reward of every episode given its grounded margins ``[T, P]`` (columns in the
+    order of the bank's predicates), all episodes batched as environments.
+
+    Shorter episodes are padded with their last row; the monitors are causal, so steps before
+    an episode's end are unaffected and the padded steps are dropped.
+    """
+    if not margins:
         return []
-    reward = TwoTimescaleReward(grounded, num_envs=len(trajectories))
-    longest = max(t.length for t in trajectories)
-    names = list(trajectories[0].signals)
-    steps = []
-    for t in range(longest):
-        signals = {name: np.stack([tr.signals[name][min(t, tr.length - 1)] for tr in trajectories])
-                   for name in names}
-        steps.append(reward.step(signals))
+    reward = TwoTimescaleReward(grounded, num_envs=len(margins))
+    width = len(reward.predicates)
+    arrays = [np.asarray(m, dtype=np.float64) for m in margins]
+    for index, array in enumerate(arrays):
+        if array.ndim != 2 or array.shape[1] != width or array.shape[0] == 0:
+            raise GroundingError(f"margins of episode {index} must have shape (T >= 1, {width}), "
+                                 f"got {array.shape}")
+    lengths = [len(a) for a in arrays]
+    steps = [reward.step_margins(np.stack([a[min(t, len(a) - 1)] for a in arrays]))
+             for t in range(max(lengths))]
     out = []
-    for index, trajectory in enumerate(trajectories):
-        rows = steps[: trajectory.length]
+    for index, length in enumerate(lengths):
+        rows = steps[:length]
         out.append(EpisodeReward(
             reward=np.array([s.reward[index] for s in rows]),
             local=np.array([s.local[index] for s in rows]),

@@ -18,6 +18,7 @@ from video2stl.reward import (
     DEFAULT_SCALE_QUANTILE,
     TwoTimescaleReward,
     build_reward,
+    evaluate_margins,
     evaluate_reward,
 )
 
@@ -321,3 +322,42 @@ def test_locomotion_reward_is_local_and_weighted_by_the_preset() -> None:
     assert spec.local_horizon == 50 and spec.beta_bool == pytest.approx(10.0)
     episode = evaluate_reward(rewarded, [data.trajectories[0]])[0]
     assert np.all(episode.progress == 0.0) and np.all(np.abs(episode.reward) <= 1.0)
+
+
+def test_reward_from_margins_equals_the_reward_from_signals(rewarded: GroundedBank,
+                                                           data: TrajectorySet) -> None:
+    model = MarginModel.from_artifact(rewarded)
+    trajectories = data.trajectories[:5]
+    from_signals = evaluate_reward(rewarded, trajectories)
+    from_margins = evaluate_margins(rewarded, [model.margins(t) for t in trajectories])
+    for a, b in zip(from_signals, from_margins, strict=True):
+        np.testing.assert_array_equal(a.reward, b.reward)
+        np.testing.assert_array_equal(a.robustness, b.robustness)
+        np.testing.assert_array_equal(a.stage, b.stage)
+
+
+def test_a_cap_changes_the_reward_only_where_a_margin_exceeds_it(rewarded: GroundedBank,
+                                                                 data: TrajectorySet) -> None:
+    # The sign-preserving Boltzmann reductions are weighted means (video2stl.reference), not
+    # monotone in each argument, so a lower margin may raise a formula a little; only where
+    # the cap bites can the reward change at all.
+    model = MarginModel.from_artifact(rewarded)
+    margins = [model.margins(t) for t in data.trajectories[:8]]
+    column = model.predicates.index("Toward_goal(object)")
+    values = np.concatenate([m[:, column] for m in margins])
+    plain = evaluate_margins(rewarded, margins)
+    for cap, changes in ((float(values.max()), False), (float(np.median(values)), True)):
+        capped = [m.copy() for m in margins]
+        for m in capped:
+            np.minimum(m[:, column], cap, out=m[:, column])
+        after = evaluate_margins(rewarded, capped)
+        moved = any(not np.array_equal(a.local, b.local) for a, b in zip(plain, after, strict=True))
+        assert moved is changes
+
+
+def test_margins_of_the_wrong_width_name_the_episode(rewarded: GroundedBank) -> None:
+    width = len(rewarded.predicates)
+    with pytest.raises(GroundingError, match=rf"margins of episode 1 must have shape \(T >= 1, "
+                                             rf"{width}\), got \(4, {width + 1}\)"):
+        evaluate_margins(rewarded, [np.zeros((3, width)), np.zeros((4, width + 1))])
+    assert evaluate_margins(rewarded, []) == []

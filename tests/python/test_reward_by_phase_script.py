@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from video2stl.datasets import Trajectory, TrajectorySet
+from video2stl.grounding import GroundedBank, MarginModel
 
 BANK = (pathlib.Path(__file__).resolve().parents[2] / "results" / "maniskill" / "pushcube"
         / "grounded_bank.json")
@@ -83,3 +84,43 @@ def test_a_phase_without_steps_prints_dashes(by_phase: ModuleType, tmp_path: pat
     assert "nan" not in rows["| failed"]
     failed_steps = sum(t.length - 5 for t in failed)
     assert rows["| failed"].startswith(f"| failed | {failed_steps} | -")
+
+
+LIFT = BANK.parents[1] / "liftpegupright"
+
+
+def test_cap_lowers_the_displaced_pay_at_the_experts_level(
+        by_phase: ModuleType, tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bank = GroundedBank.load(LIFT / "grounded_bank_on_support.json")
+    model = MarginModel.from_artifact(bank)
+    experts = TrajectorySet.load(LIFT / "experts.h5")
+    column, cap = by_phase.experts_cap(bank, model, experts, "Displaced(object)")
+    assert model.predicates[column] == "Displaced(object)"
+    peaks = np.array([model.margins(experts.trajectories[i])[:, column].max()
+                      for i in bank.dataset.split["ground_indices"]])
+    assert len(peaks) == 42 and cap == pytest.approx(np.quantile(peaks, by_phase.CAP_QUANTILE))
+    rollouts = TrajectorySet.load(LIFT / "on_support_128x50_2202k" / "rollouts"
+                                  / "liftpegupright_on_support_2.20M_eval.h5")
+    dataset = tmp_path / "rollouts.h5"
+    TrajectorySet(rollouts.trajectories[:6]).save(dataset)
+    assert by_phase.main([str(LIFT / "grounded_bank_on_support.json"), str(dataset),
+                          "--cap", "Displaced(object)",
+                          "--experts", str(LIFT / "experts.h5")]) == 0
+    out = capsys.readouterr().out
+    plain, capped = out.split(f"with Displaced(object) capped at {cap:.6g}")
+    failed = [float(line.split(" | ")[2]) for part in (plain, capped)
+              for line in part.splitlines() if line.startswith("| failed")]
+    assert len(failed) == 2 and failed[1] < failed[0]
+
+
+def test_cap_names_an_unknown_atom_and_foreign_experts(by_phase: ModuleType) -> None:
+    bank = GroundedBank.load(LIFT / "grounded_bank_on_support.json")
+    model = MarginModel.from_artifact(bank)
+    experts = TrajectorySet.load(LIFT / "experts.h5")
+    with pytest.raises(SystemExit, match=r"--cap 'Lifted\(object\)' is not an atom of the bank; "
+                                         r"it has Near\(effector,object\)"):
+        by_phase.experts_cap(bank, model, experts, "Lifted(object)")
+    foreign = TrajectorySet(experts.trajectories[:10])
+    with pytest.raises(SystemExit, match="--cap needs the bank's own experts: the trajectories are "
+                                         "not those the bank was grounded on"):
+        by_phase.experts_cap(bank, model, foreign, "Displaced(object)")
