@@ -13,12 +13,12 @@ mean local term, progress term and total reward per step for three phases:
 ``--per-formula`` adds, per phase, the mean normalised robustness ``tanh(rho_i / s_i)`` of every
 local formula (the summands of ``r_local``), to see which formulas hold the local term where it
 is. ``--motion`` adds what the object and the gripper did (medians over the episodes), to tell a
-policy that leaves the object alone from one that handles it. ``--cap ATOM`` adds the same tables
-with ATOM's margin capped at the experts' level (:func:`experts_cap`): what the reward would pay
-if the predicate paid nothing beyond what the demonstrations reached. (The sign-preserving
-Boltzmann reductions are weighted means, not monotone in each margin, so a capped column can
-also raise a formula slightly where the capped margin lay far above the others.) The dataset may also be a policy's
-rollouts (``scripts/maniskill_policy_rollouts.py``).
+policy that leaves the object alone from one that handles it. ``--cap ATOM`` adds the same
+tables with ATOM's margin capped at the experts' level (:func:`experts_cap`): what the reward
+would pay if the predicate paid nothing beyond what the demonstrations reached. (The
+sign-preserving Boltzmann reductions are weighted means, not monotone in each margin, so a
+capped column can also raise a formula slightly where the capped margin lay far above the
+others.) The dataset may also be a policy's rollouts (``scripts/maniskill_policy_rollouts.py``).
 
 Usage::
 
@@ -84,6 +84,8 @@ def main(argv: Sequence[str]) -> int:
     parser.add_argument("--experts", help="the bank's expert trajectories for --cap (default: "
                                           "the dataset path recorded in the bank)")
     args = parser.parse_args(argv)
+    if args.experts is not None and args.cap is None:
+        parser.error("--experts is read only with --cap")
     bank = GroundedBank.load(args.bank)
     trajectories = TrajectorySet.load(args.dataset)
     if not trajectories.trajectories:
@@ -95,7 +97,11 @@ def main(argv: Sequence[str]) -> int:
           f"successful, {sum(not t.success for t in trajectories.trajectories)} failed episodes")
     _print_phases(bank, evaluate_margins(bank, margins), masks, args.per_formula)
     if args.cap is not None:
-        experts = TrajectorySet.load(args.experts or bank.dataset.path)
+        try:
+            experts = TrajectorySet.load(args.experts or bank.dataset.path)
+        except FileNotFoundError as error:
+            raise SystemExit(f"--cap needs the bank's experts: {error} (give them with "
+                             "--experts)") from error
         column, cap = experts_cap(bank, model, experts, args.cap)
         print()
         print(f"with {args.cap} capped at {cap:.6g} (Q{CAP_QUANTILE} of the largest margin of each "

@@ -124,3 +124,17 @@ def test_cap_names_an_unknown_atom_and_foreign_experts(by_phase: ModuleType) -> 
     with pytest.raises(SystemExit, match="--cap needs the bank's own experts: the trajectories are "
                                          "not those the bank was grounded on"):
         by_phase.experts_cap(bank, model, foreign, "Displaced(object)")
+
+
+def test_cap_options_are_checked_before_any_work(by_phase: ModuleType, tmp_path: pathlib.Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    bank, rollouts = (str(LIFT / "grounded_bank_on_support.json"),
+                      str(LIFT / "gpu_128x50_1299k" / "rollouts" / "liftpegupright_1.30M_eval.h5"))
+    with pytest.raises(SystemExit) as exited:
+        by_phase.main([bank, rollouts, "--experts", str(LIFT / "experts.h5")])
+    assert exited.value.code == 2
+    assert "--experts is read only with --cap" in capsys.readouterr().err
+    missing = tmp_path / "nowhere.h5"
+    with pytest.raises(SystemExit, match="--cap needs the bank's experts: .*nowhere.h5.* does not "
+                                         r"exist \(give them with --experts\)"):
+        by_phase.main([bank, rollouts, "--cap", "Displaced(object)", "--experts", str(missing)])
